@@ -1,0 +1,98 @@
+"""Image messages as raw CDR bytes <-> numpy arrays.
+
+Frames are 1.4 MB: rclpy's message classes copy ``data`` element by element, so every image
+crosses the bus serialized (rclpy's raw publish/subscribe) and is (de)serialized here with
+rosbags' CDR code, which maps ``data`` straight onto a numpy array.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from rosbags.typesys import Stores, get_typestore
+
+from .errors import ImageEncodingError
+from .types import ns_to_stamp, stamp_to_ns
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+"""rosbags' message definitions; Humble's sensor/geometry messages are identical."""
+
+_Image = TYPESTORE.types["sensor_msgs/msg/Image"]
+_Header = TYPESTORE.types["std_msgs/msg/Header"]
+_Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
+IMAGE_TYPE = "sensor_msgs/msg/Image"
+
+# encoding -> (channels, dtype, conversion to BGR or None)
+_ENCODINGS: dict[str, tuple[int, type, int | None]] = {
+    "mono8": (1, np.uint8, cv2.COLOR_GRAY2BGR),
+    "8UC1": (1, np.uint8, cv2.COLOR_GRAY2BGR),
+    "mono16": (1, np.uint16, cv2.COLOR_GRAY2BGR),
+    "16UC1": (1, np.uint16, cv2.COLOR_GRAY2BGR),
+    "bgr8": (3, np.uint8, None),
+    "8UC3": (3, np.uint8, None),
+    "rgb8": (3, np.uint8, cv2.COLOR_RGB2BGR),
+    "bgra8": (4, np.uint8, cv2.COLOR_BGRA2BGR),
+    "rgba8": (4, np.uint8, cv2.COLOR_RGBA2BGR),
+}
+SUPPORTED_ENCODINGS = tuple(_ENCODINGS)
+
+
+def image_to_bgr(msg: object) -> np.ndarray:
+    """Decode a rosbags ``sensor_msgs/msg/Image`` into a new H×W×3 uint8 BGR array.
+
+    Accepts any row ``step`` (padding is dropped) and either byte order for 16-bit images,
+    which are scaled to 8 bit for display and tracking.
+    """
+    encoding = msg.encoding  # type: ignore[attr-defined]
+    if encoding not in _ENCODINGS:
+        raise ImageEncodingError(
+            f"image encoding {encoding!r} is not supported; publish one of "
+            f"{', '.join(SUPPORTED_ENCODINGS)}"
+        )
+    channels, dtype, conversion = _ENCODINGS[encoding]
+    height, width, step = int(msg.height), int(msg.width), int(msg.step)  # type: ignore[attr-defined]
+    itemsize = np.dtype(dtype).itemsize
+    row_bytes = width * channels * itemsize
+    data = np.asarray(msg.data, dtype=np.uint8)  # type: ignore[attr-defined]
+    if height == 0 or width == 0 or step < row_bytes or data.size < step * (height - 1) + row_bytes:
+        raise ImageEncodingError(
+            f"image message is malformed ({width}x{height} {encoding}, step {step}, "
+            f"{data.size} bytes of data); check the publisher's height, width and step"
+        )
+    rows = np.lib.stride_tricks.as_strided(data, shape=(height, row_bytes), strides=(step, 1))
+    pixels = np.ascontiguousarray(rows).view(dtype)
+    if itemsize == 2:
+        big_endian = bool(msg.is_bigendian)  # type: ignore[attr-defined]
+        pixels = pixels.view(pixels.dtype.newbyteorder(">" if big_endian else "<"))
+        pixels = (pixels >> 8).astype(np.uint8)
+    pixels = pixels.reshape(height, width, channels) if channels > 1 else pixels.reshape(height, width)
+    if conversion is None:
+        return pixels if pixels.flags.writeable and pixels.base is None else pixels.copy()
+    return cv2.cvtColor(pixels, conversion)
+
+
+def decode_image(raw: bytes) -> tuple[int, np.ndarray]:
+    """Raw CDR ``sensor_msgs/msg/Image`` -> (stamp in ns, BGR array)."""
+    msg = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)
+    return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), image_to_bgr(msg)
+
+
+def encode_image(image: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
+    """A uint8 mono (H×W) or BGR (H×W×3) array -> raw CDR ``sensor_msgs/msg/Image``."""
+    image = np.ascontiguousarray(image)
+    if image.ndim == 2:
+        encoding, channels = "mono8", 1
+    else:
+        encoding, channels = "bgr8", 3
+    height, width = image.shape[:2]
+    sec, nanosec = ns_to_stamp(stamp_ns)
+    msg = _Image(
+        header=_Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=frame_id),
+        height=height,
+        width=width,
+        encoding=encoding,
+        is_bigendian=0,
+        step=width * channels,
+        data=image.reshape(-1),
+    )
+    return bytes(TYPESTORE.serialize_cdr(msg, IMAGE_TYPE))

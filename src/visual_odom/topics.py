@@ -1,0 +1,72 @@
+"""Every ROS 2 topic of the exercise: its name, message type and QoS, defined once.
+
+The names are those of the exercise text. Input topics come from a KITTI bag (or a live
+``visual-odom play``); output topics are what the runtime and the student publish.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Float32
+
+RELIABLE_10 = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
+)
+"""rclpy's default QoS: what the exercise's output topics use."""
+
+BEST_EFFORT_10 = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+"""Ground truth as KITTI bags record it. A BEST_EFFORT subscriber also receives from RELIABLE
+publishers, so input subscriptions use it to accept either."""
+
+LATCHED_1 = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""For values that change rarely (camera info): a late subscriber still gets the last one."""
+
+
+class Topic(NamedTuple):
+    name: str
+    msg_type: Any
+    """The rclpy message class."""
+    qos: QoSProfile
+    """The QoS that publishers offer and subscribers request."""
+
+    @property
+    def type_name(self) -> str:
+        """The ROS type name, e.g. ``sensor_msgs/msg/Image`` (as bags and rosbags name it)."""
+        module = self.msg_type.__module__.split(".")[0]
+        return f"{module}/msg/{self.msg_type.__name__}"
+
+
+# Input: a KITTI bag as recorded, or whatever is published live on these names.
+KITTI_IMAGE = Topic("/kitti/camera/gray/left/image_raw", Image, BEST_EFFORT_10)
+KITTI_CAMERA_INFO = Topic("/kitti/camera/gray/left/camera_info", CameraInfo, BEST_EFFORT_10)
+GT_POSE = Topic("/kitti/gt/pose", PoseStamped, BEST_EFFORT_10)
+
+# Output of the runtime: every input frame as bgr8, whatever the source; the intrinsics.
+IMAGE_RAW = Topic("/visual_odom/image_raw", Image, RELIABLE_10)
+CAMERA_INFO = Topic("/visual_odom/camera_info", CameraInfo, LATCHED_1)
+
+# Output of the student, for the viewer and the recorder.
+ESTIMATED_POINT = Topic("/webgui/estimated_point", PointStamped, RELIABLE_10)
+IMAGE_DEBUG = Topic("/webgui/image_debug", Image, RELIABLE_10)
+LOOP_RATE = Topic("/webgui/loop_rate", Float32, RELIABLE_10)
+"""The student's loop rate in Hz, as ``Frequency.tick`` measures it."""
+
+WORLD_FRAME_ID = "world"
+"""frame_id of ground truth and estimates: camera 0's optical frame at frame 0."""
+CAMERA_FRAME_ID = "camera_gray_left"
