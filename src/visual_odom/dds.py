@@ -1,0 +1,22 @@
+"""Middleware set-up that every visual_odom process does before ``rclpy.init``."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+PROFILE_FILE = Path(__file__).with_name("fastdds_profile.xml")
+
+
+def configure_middleware() -> None:
+    """Select Fast DDS with the project's shared-memory profile, unless the user chose otherwise.
+
+    Only defaults are set, so a user's own profile file or ``RMW_IMPLEMENTATION`` wins. Child processes inherit the same settings.
+    """
+    os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    # Fast DDS 2.x (Jazzy's) reads the FASTRTPS_ name, 3.x the FASTDDS_ one.
+    profile = os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE") or os.environ.get(
+        "FASTRTPS_DEFAULT_PROFILES_FILE", str(PROFILE_FILE)
+    )
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = profile
+    os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = profile

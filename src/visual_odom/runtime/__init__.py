@@ -1,0 +1,1 @@
+"""The exercise runtime: sources on the bus, the student's process, recording."""
