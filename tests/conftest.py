@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -29,3 +31,71 @@ def kitti_dir() -> Path:
 @pytest.fixture(scope="session")
 def video_file() -> Path:
     return VIDEO_FIXTURE
+
+
+def run_cli(*args: object, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    """``visual-odom ARGS`` as a user runs it, in a child process on this session's domain."""
+    return subprocess.run(
+        [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=os.environ.copy(),
+    )
+
+
+@pytest.fixture(scope="session")
+def kitti_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 20-frame KITTI bag built from the fixture, once per session."""
+    from visual_odom.bagtools import kitti_to_bag
+
+    return kitti_to_bag(KITTI_FIXTURE, tmp_path_factory.mktemp("bags") / "kitti00_20f", frames=20)
+
+
+@pytest.fixture
+def ros_node():  # type: ignore[no-untyped-def]
+    """A real rclpy node of the test's own, spun on a background thread."""
+    import threading
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("test_probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    yield node
+    executor.shutdown(timeout_sec=2)
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def start_cli(*args: object) -> subprocess.Popen[str]:
+    """``visual-odom ARGS`` in the background; stop it with ``stop_cli``."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
+    )
+
+
+def stop_cli(process: subprocess.Popen[str]) -> tuple[int, str, str]:
+    """SIGTERM, as a service manager would; the command must clean up and exit by itself."""
+    process.terminate()
+    out, err = process.communicate(timeout=30)
+    return process.returncode, out, err
+
+
+def wait_until(predicate, timeout: float = 20.0) -> bool:  # type: ignore[no-untyped-def]
+    """Poll a condition that no event announces (the ROS graph), up to ``timeout`` seconds."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return bool(predicate())

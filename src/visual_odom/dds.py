@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import sys
 from pathlib import Path
 
 PROFILE_FILE = Path(__file__).with_name("fastdds_profile.xml")
@@ -20,3 +22,15 @@ def configure_middleware() -> None:
     )
     os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = profile
     os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = profile
+
+
+def exit_process(code: int) -> None:
+    """End a process that used rclpy: atexit handlers run, interpreter finalization does not.
+
+    Fast DDS threads torn down during finalization sometimes abort the process ("terminate
+    called without an active exception", exit code -6), which would hide the real exit code.
+    """
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

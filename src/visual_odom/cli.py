@@ -1,0 +1,116 @@
+"""``visual-odom``: a thin argparse layer over ``commands``; known errors become one line, exit 1."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import commands
+from .dds import exit_process
+from .errors import VisualOdomError
+
+
+def _add_source_options(parser: argparse.ArgumentParser, *, required: bool) -> None:
+    group = parser.add_mutually_exclusive_group(required=required)
+    group.add_argument("--bag", type=Path, help="ROS 2 bag (folder, .db3 or .mcap) with the KITTI topics")
+    group.add_argument("--video", type=Path, help="video file (mp4, avi, mkv, mov); no ground truth")
+    group.add_argument("--live", action="store_true", help="take the KITTI topics published by others")
+    parser.add_argument("--calib", type=Path, help="KITTI calib.txt (P0:) or camera_info YAML")
+    parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
+    parser.add_argument("--loop", action="store_true", help="start over at the end of the input")
+    parser.add_argument("--fps", type=float, help="video frame rate, overriding the file's")
+
+
+def _add_viewer_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--host", default="127.0.0.1", help="viewer address (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8080, help="viewer port, or the next free one (default 8080)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="visual-odom", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("info", help="topics, types, counts, duration and recorded QoS of a bag")
+    p.add_argument("bag", type=Path)
+
+    p = sub.add_parser("play", help="publish a bag live with its recorded QoS (like ros2 bag play)")
+    p.add_argument("bag", type=Path)
+    p.add_argument("--rate", type=float, default=1.0)
+    p.add_argument("--loop", action="store_true")
+    p.add_argument("--start", type=float, default=0.0, metavar="SECONDS", help="skip the first SECONDS")
+
+    p = sub.add_parser("kitti2bag", help="convert a KITTI odometry sequence folder into a ROS 2 bag")
+    p.add_argument("seq_dir", type=Path)
+    p.add_argument("out_bag", type=Path)
+    p.add_argument("--frames", type=int, help="convert only the first N frames")
+
+    p = sub.add_parser("run", help="run a student file (HAL or ROS 2-direct) against a bag, video or live topics")
+    p.add_argument("file", type=Path)
+    _add_source_options(p, required=True)
+    p.add_argument("--lockstep", action="store_true", help="hand each frame once; wait for its estimate")
+    p.add_argument("--out", type=Path, help="write estimated.tum, groundtruth.tum and run.json here")
+    p.add_argument("--no-gui", action="store_true", help="no web viewer")
+    _add_viewer_options(p)
+
+    p = sub.add_parser("serve", help="runtime and viewer with no student code (for nodes started elsewhere)")
+    _add_source_options(p, required=True)
+    _add_viewer_options(p)
+
+    p = sub.add_parser("demo", help="the bundled KITTI fixture through the exercise (make demo)")
+    p.add_argument("--gui", action="store_true", help="also serve the web viewer")
+    return parser
+
+
+def _source_options(args: argparse.Namespace) -> commands.SourceOptions:
+    return commands.SourceOptions(
+        bag=args.bag, video=args.video, live=args.live, calib=args.calib, rate=args.rate, loop=args.loop, fps=args.fps
+    )
+
+
+def dispatch(args: argparse.Namespace) -> int:
+    if args.command == "info":
+        return commands.info(args.bag)
+    if args.command == "play":
+        return commands.play(args.bag, rate=args.rate, loop=args.loop, start_s=args.start)
+    if args.command == "kitti2bag":
+        return commands.kitti2bag(args.seq_dir, args.out_bag, frames=args.frames)
+    if args.command == "run":
+        return commands.run(
+            args.file, _source_options(args), lockstep=args.lockstep, out=args.out,
+            gui=not args.no_gui, host=args.host, port=args.port,
+        )
+    if args.command == "serve":
+        return commands.run(None, _source_options(args), gui=True, host=args.host, port=args.port)
+    if args.command == "demo":
+        return commands.demo(gui=args.gui)
+    raise AssertionError(args.command)
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt  # SIGTERM cleans up like Ctrl-C: no student process left behind
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[visual-odom] %(message)s", stream=sys.stderr)
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return dispatch(args)
+    except VisualOdomError as err:
+        print(f"visual-odom: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+def entry_point() -> None:
+    """The ``visual-odom`` console script."""
+    exit_process(main())
+
+
+if __name__ == "__main__":
+    entry_point()

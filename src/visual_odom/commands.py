@@ -1,0 +1,134 @@
+"""The ``visual-odom`` commands as typed functions returning an exit code (``cli.py`` parses)."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from pathlib import Path
+from typing import NamedTuple
+
+from .bagtools import format_info, kitti_to_bag
+from .calibration import load_calibration
+from .errors import VisualOdomError
+from .runtime.runtime import Runtime
+from .runtime.student import check_student_file
+from .sources import FrameSource, open_source
+
+log = logging.getLogger("visual_odom")
+
+END_OF_INPUT_GRACE_S = 3.0
+"""After the last frame, how long the student may take to estimate it."""
+
+
+class SourceOptions(NamedTuple):
+    """What the user chose as input, as ``run``, ``serve`` and ``eval`` take it."""
+
+    bag: Path | None = None
+    video: Path | None = None
+    live: bool = False
+    calib: Path | None = None
+    rate: float = 1.0
+    loop: bool = False
+    fps: float | None = None
+
+
+def info(bag: Path) -> int:
+    print(format_info(bag))
+    return 0
+
+
+def kitti2bag(seq_dir: Path, out_bag: Path, frames: int | None = None) -> int:
+    written = kitti_to_bag(seq_dir, out_bag, frames=frames)
+    print(f"wrote {written}")
+    print(format_info(written))
+    return 0
+
+
+def play(bag: Path, rate: float = 1.0, loop: bool = False, start_s: float = 0.0) -> int:
+    """Publish a bag's topics live with their recorded QoS, like ``ros2 bag play``."""
+    source = open_source(bag=bag, start_s=start_s)
+    runtime = Runtime(source, rate=rate, loop=loop, bridge=False)
+    log.info("playing %s at rate %g%s; Ctrl-C stops", bag, rate, ", looping" if loop else "")
+    return _serve_until_done(runtime, keep_serving=False)
+
+
+def run(
+    student_file: Path | None,
+    options: SourceOptions,
+    *,
+    lockstep: bool = False,
+    out: Path | None = None,
+    gui: bool = True,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+) -> int:
+    """Run the student's file (or nothing: ``serve``) against the chosen input."""
+    student_path = check_student_file(student_file) if student_file is not None else None
+    calib = load_calibration(options.calib) if options.calib is not None else None
+    source: FrameSource | None = None
+    if not options.live:
+        source = open_source(bag=options.bag, video=options.video, fps=options.fps)
+    elif options.bag is not None or options.video is not None:
+        raise VisualOdomError("give exactly one input: --bag BAG, --video FILE or --live")
+    runtime = Runtime(
+        source,
+        calib=calib,
+        rate=options.rate,
+        loop=options.loop,
+        lockstep=lockstep,
+        student_path=student_path,
+    )
+    viewer = None
+    try:
+        if gui:
+            from .viewer import Viewer
+
+            viewer = Viewer(runtime.node, runtime, host=host, port=port)
+            print(f"visual-odom viewer: {viewer.url}", flush=True)
+        code = _serve_until_done(runtime, keep_serving=gui)
+    finally:
+        if out is not None:
+            runtime.recorder.write(out)
+        summary = runtime.recorder.summary()
+        if viewer is not None:
+            viewer.close()
+        runtime.close()
+        log.info(
+            "processed %d frames from %s, %d with an estimate%s",
+            summary["frames_published"],
+            runtime.source_status().name,
+            summary["frames_with_estimate"],
+            f"; wrote {out}" if out is not None else "",
+        )
+    if student_path is not None and runtime.student_status().state == "crashed":
+        return 1
+    return code
+
+
+def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
+    """Until the input ends (and, serving a viewer, until Ctrl-C). 130 when interrupted."""
+    try:
+        runtime.start()
+        if keep_serving:
+            threading.Event().wait()
+        while not runtime.playback.finished.wait(timeout=0.5):
+            pass
+        runtime.wait_for_estimate_of_last_frame(END_OF_INPUT_GRACE_S)
+        log.info("end of input: %s", runtime.source_status().name)
+        return 0
+    except KeyboardInterrupt:
+        log.info("interrupted; stopping")
+        return 130
+
+
+REPO = Path(__file__).resolve().parents[2]
+DEMO_DIR = REPO / "build" / "demo"
+
+
+def demo(gui: bool = False) -> int:
+    """The README's ``make demo``: the bundled KITTI fixture as a bag, and an exercise on it."""
+    bag = DEMO_DIR / "kitti00_100f"
+    if not (bag / "metadata.yaml").is_file():
+        kitti_to_bag(REPO / "fixtures" / "kitti00_100f", bag)
+    student = REPO / "exercises" / "visual_odom" / "template.py"
+    return run(student, SourceOptions(bag=bag), lockstep=True, out=DEMO_DIR / "out", gui=gui)

@@ -1,0 +1,232 @@
+"""The exercise's HAL (``WebGUI``, ``Frequency``): a thin client of the runtime's ROS 2 topics.
+
+It reads and writes exactly the topics a ROS 2-direct node would use (``visual_odom.topics``);
+there is no second path. Its node lives in a private rclpy context, spun on a background thread,
+so student code that calls ``rclpy.init()``/``rclpy.shutdown()`` itself does not disturb it.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Sequence
+
+import numpy as np
+import rclpy
+import rclpy.utilities
+from geometry_msgs.msg import PointStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from std_msgs.msg import Float32
+
+from . import topics
+from .calibration import intrinsics_from_camera_info
+from .dds import configure_middleware
+from .images import decode_image, encode_image
+from .types import ns_to_stamp, stamp_to_ns
+
+_GT_KEPT = 2000
+_GT_WAIT_S = 0.2
+_CAMERA_INFO_WAIT_S = 5.0
+
+
+class _SharedDefaultContext(Context):
+    """rclpy's default context as ``import WebGUI`` leaves it: initialised, as the exercise text
+    promises, and tolerant of the student's own ``rclpy.init()`` that a ROS 2-direct script makes
+    after the import (plain rclpy would raise "must only be called once")."""
+
+    def init(self, args=None, *, initialize_logging=True, domain_id=None):  # type: ignore[no-untyped-def]
+        if not self.ok():
+            super().init(args, initialize_logging=initialize_logging, domain_id=domain_id)
+
+
+def init_rclpy() -> None:
+    """Initialise rclpy's default context once, the way importing WebGUI promises."""
+    configure_middleware()
+    if rclpy.utilities.g_default_context is None:
+        rclpy.utilities.g_default_context = _SharedDefaultContext()
+    if not rclpy.ok():
+        rclpy.init()
+
+
+class HalClient:
+    """The state behind the HAL functions: newest frame, ground truth by stamp, intrinsics."""
+
+    def __init__(self) -> None:
+        configure_middleware()
+        self._context = Context()
+        rclpy.init(context=self._context)
+        self._node = rclpy.create_node("webgui_hal", context=self._context)
+        self._lock = threading.Condition()
+        self._newest_raw: bytes | None = None
+        self._received = 0
+        self._returned_index = -1
+        self._returned_stamp_ns: int | None = None
+        self._ground_truth: OrderedDict[int, tuple[float, float, float]] = OrderedDict()
+        self._camera_matrix: np.ndarray | None = None
+        node = self._node
+        node.create_subscription(topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, self._on_image, topics.IMAGE_RAW.qos, raw=True)
+        node.create_subscription(topics.GT_POSE.msg_type, topics.GT_POSE.name, self._on_pose, topics.GT_POSE.qos)
+        node.create_subscription(topics.CAMERA_INFO.msg_type, topics.CAMERA_INFO.name, self._on_camera_info, topics.CAMERA_INFO.qos)
+        self._point_pub = node.create_publisher(topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, topics.ESTIMATED_POINT.qos)
+        self._debug_pub = node.create_publisher(topics.IMAGE_DEBUG.msg_type, topics.IMAGE_DEBUG.name, topics.IMAGE_DEBUG.qos)
+        self._rate_pub = node.create_publisher(topics.LOOP_RATE.msg_type, topics.LOOP_RATE.name, topics.LOOP_RATE.qos)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(node)
+        threading.Thread(target=self._spin, name="webgui-hal", daemon=True).start()
+        atexit.register(self.close)
+
+    def close(self) -> None:
+        """Stop spinning before the interpreter tears rclpy down under the spinning thread."""
+        self._executor.shutdown(timeout_sec=1.0)
+        self._node.destroy_node()
+        self._context.try_shutdown()
+
+    def _spin(self) -> None:
+        try:
+            self._executor.spin()
+        except Exception:  # context shut down at interpreter exit
+            pass
+
+    # --- bus callbacks: store, never compute
+    def _on_image(self, raw: bytes) -> None:
+        with self._lock:
+            self._newest_raw = raw
+            self._received += 1
+            self._lock.notify_all()
+
+    def _on_pose(self, msg: object) -> None:
+        stamp_ns = stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)  # type: ignore[attr-defined]
+        p = msg.pose.position  # type: ignore[attr-defined]
+        with self._lock:
+            self._ground_truth[stamp_ns] = (p.x, p.y, p.z)
+            while len(self._ground_truth) > _GT_KEPT:
+                self._ground_truth.popitem(last=False)
+            self._lock.notify_all()
+
+    def _on_camera_info(self, msg: object) -> None:
+        with self._lock:
+            self._camera_matrix = intrinsics_from_camera_info(msg).matrix
+            self._lock.notify_all()
+
+    # --- the HAL
+    def get_image(self) -> np.ndarray | None:
+        with self._lock:
+            raw, index = self._newest_raw, self._received - 1
+        if raw is None:
+            return None
+        stamp_ns, image = decode_image(raw)
+        with self._lock:
+            self._returned_index, self._returned_stamp_ns = index, stamp_ns
+        return image
+
+    def frame_index(self) -> int:
+        return self._returned_index
+
+    def frame_stamp(self) -> float | None:
+        return None if self._returned_stamp_ns is None else self._returned_stamp_ns / 1e9
+
+    def get_ground_truth(self) -> list[float] | None:
+        stamp_ns = self._returned_stamp_ns
+        if stamp_ns is None:
+            return None
+        has_ground_truth = bool(self._ground_truth) or self._node.count_publishers(topics.GT_POSE.name) > 0
+        with self._lock:
+            if has_ground_truth:  # its pose comes on another topic and may trail the image
+                self._lock.wait_for(lambda: stamp_ns in self._ground_truth, timeout=_GT_WAIT_S)
+            xyz = self._ground_truth.get(stamp_ns)
+        return None if xyz is None else list(xyz)
+
+    def camera_matrix(self) -> np.ndarray:
+        with self._lock:
+            if not self._lock.wait_for(lambda: self._camera_matrix is not None, timeout=_CAMERA_INFO_WAIT_S):
+                raise RuntimeError(
+                    f"no camera intrinsics on {topics.CAMERA_INFO.name}: start your file with "
+                    "`visual-odom run` (or run `visual-odom serve`) so the runtime publishes them"
+                )
+            return self._camera_matrix.copy()  # type: ignore[union-attr]
+
+    def show_image(self, image: object) -> None:
+        self._debug_pub.publish(encode_image(as_display_image(image), self._returned_stamp_ns or time.time_ns(), topics.CAMERA_FRAME_ID))
+
+    def show_estimated_point(self, point: Sequence[float]) -> None:
+        x, y, z = as_point(point)
+        msg = PointStamped()
+        sec, nanosec = ns_to_stamp(self._returned_stamp_ns if self._returned_stamp_ns is not None else time.time_ns())
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        msg.header.frame_id = topics.WORLD_FRAME_ID
+        msg.point.x, msg.point.y, msg.point.z = x, y, z
+        self._point_pub.publish(msg)
+
+    def publish_loop_rate(self, rate_hz: float) -> None:
+        self._rate_pub.publish(Float32(data=float(rate_hz)))
+
+
+def as_display_image(image: object) -> np.ndarray:
+    """Gray or BGR uint8, or float in [0, 1] -> uint8 array to publish; else a clear error."""
+    if not isinstance(image, np.ndarray):
+        raise TypeError(f"showImage takes a numpy array (gray or BGR), got {type(image).__name__}")
+    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (1, 3))):
+        raise ValueError(f"showImage takes an H×W gray or H×W×3 BGR image, got shape {image.shape}")
+    if image.size == 0:
+        raise ValueError("showImage got an empty image")
+    if image.dtype == np.uint8:
+        converted = image
+    elif np.issubdtype(image.dtype, np.floating):
+        if not np.all(np.isfinite(image)) or image.min() < 0.0 or image.max() > 1.0:
+            raise ValueError("showImage takes float images with values in [0, 1]; scale yours or convert to uint8")
+        converted = (image * 255.0 + 0.5).astype(np.uint8)
+    else:
+        raise TypeError(f"showImage takes uint8 or float images in [0, 1], got dtype {image.dtype}")
+    return converted[:, :, 0] if converted.ndim == 3 and converted.shape[2] == 1 else converted
+
+
+def as_point(point: object) -> tuple[float, float, float]:
+    """[x, y, z] of finite numbers, or a clear ValueError."""
+    try:
+        values = [float(v) for v in np.asarray(point, dtype=np.float64).reshape(-1)]
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"showEstimatedPoint takes [x, y, z] numbers, got {point!r}") from err
+    if len(values) != 3:
+        raise ValueError(f"showEstimatedPoint takes exactly 3 values [x, y, z], got {len(values)}")
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"showEstimatedPoint got a non-finite value {values}; check your pose integration")
+    return values[0], values[1], values[2]
+
+
+class LoopTimer:
+    """``Frequency.tick``: sleep out the rest of the period and measure the real loop rate."""
+
+    def __init__(self) -> None:
+        self._last: float | None = None
+        self._rate_hz = 0.0
+
+    def tick(self, ideal_rate: float) -> float:
+        if ideal_rate <= 0:
+            raise ValueError(f"Frequency.tick takes a positive rate in Hz, got {ideal_rate}")
+        now = time.perf_counter()
+        if self._last is not None:
+            remaining = 1.0 / ideal_rate - (now - self._last)
+            if remaining > 0:
+                time.sleep(remaining)
+            now = time.perf_counter()
+            instant = 1.0 / max(now - self._last, 1e-6)
+            self._rate_hz = instant if self._rate_hz == 0.0 else 0.9 * self._rate_hz + 0.1 * instant
+        self._last = now
+        return self._rate_hz
+
+
+_client: HalClient | None = None
+_client_lock = threading.Lock()
+
+
+def client() -> HalClient:
+    """The process's HAL client, created on first use (so importing the HAL only inits rclpy)."""
+    global _client
+    with _client_lock:
+        if _client is None:
+            _client = HalClient()
+        return _client

@@ -1,0 +1,159 @@
+"""Walks a source in time order on its own thread: pacing, pause, rate, loop, restart, lockstep."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+from ..sources import FrameSource, SourceItem
+from ..types import Frame
+
+
+class Playback:
+    """Emits a source's items at recorded speed × rate, or, in lockstep, one frame per estimate."""
+
+    def __init__(
+        self,
+        source: FrameSource,
+        emit: Callable[[SourceItem], None],
+        *,
+        rate: float = 1.0,
+        loop: bool = False,
+        gate: Callable[[Frame], None] | None = None,
+    ) -> None:
+        if rate <= 0:
+            raise ValueError(f"playback rate must be positive, got {rate}")
+        self.source = source
+        self._emit = emit
+        self._gate = gate
+        self.rate = rate
+        self.loop = loop
+        self.paused = False
+        self.finished = threading.Event()
+        self.frames_emitted = 0
+        self._measured_rate_hz = 0.0
+        self._last_frame_time: float | None = None
+        self._wake = threading.Condition()
+        self._generation = 0  # bumped by restart/switch/stop: the walk starts over or ends
+        self._stopped = False
+        self._thread = threading.Thread(target=self._run, name="playback", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    # --- controls (any thread)
+    def _change(self, **changes: object) -> None:
+        with self._wake:
+            for name, value in changes.items():
+                setattr(self, name, value)
+            self._wake.notify_all()
+
+    def pause(self) -> None:
+        self._change(paused=True)
+
+    def resume(self) -> None:
+        self._change(paused=False)
+
+    def set_rate(self, rate: float) -> None:
+        if rate <= 0:
+            raise ValueError(f"playback rate must be positive, got {rate}")
+        self._change(rate=rate)
+
+    def set_loop(self, loop: bool) -> None:
+        self._change(loop=loop)
+
+    def restart(self, source: FrameSource | None = None) -> None:
+        """Start over from the beginning, of ``source`` if one is given."""
+        with self._wake:
+            if source is not None:
+                self.source = source
+            self._generation += 1
+            self.finished.clear()
+            self._wake.notify_all()
+
+    def stop(self) -> None:
+        with self._wake:
+            self._stopped = True
+            self._generation += 1
+            self._wake.notify_all()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=10)
+
+    @property
+    def rate_hz(self) -> float:
+        return self._measured_rate_hz
+
+    # --- the walk
+    def _run(self) -> None:
+        while not self._stopped:
+            with self._wake:
+                generation, source = self._generation, self.source
+            self.frames_emitted = 0
+            completed = self._walk(source, generation)
+            with self._wake:
+                if self._stopped:
+                    return
+                if completed and not self.loop:
+                    self.finished.set()
+                    # wait for a restart (or a change to loop) instead of ending the thread
+                    self._wake.wait_for(lambda: self._generation != generation or self.loop or self._stopped)
+                    if self._generation == generation and self.loop:
+                        self.finished.clear()
+
+    def _walk(self, source: FrameSource, generation: int) -> bool:
+        """One pass; True when the source ran out, False when interrupted.
+
+        In lockstep the gate holds a frame's successor, not the items after it, so ground
+        truth recorded beside a frame goes out with it."""
+        pace = _Pace()
+        previous: Frame | None = None
+        for item in source.items():
+            if item.frame is not None and previous is not None and self._gate is not None:
+                self._gate(previous)
+            if not self._wait_until_due(item, generation, pace):
+                return False
+            self._emit(item)
+            if item.frame is not None:
+                self._count_frame()
+                previous = item.frame
+        if previous is not None and self._gate is not None:
+            self._gate(previous)
+        return True
+
+    def _wait_until_due(self, item: SourceItem, generation: int, pace: _Pace) -> bool:
+        """Block while paused or until the item's time has come; False if interrupted."""
+        paced = item.offset_s is not None and self._gate is None
+        with self._wake:
+            while True:
+                if self._generation != generation:
+                    return False
+                if self.paused:
+                    self._wake.wait()
+                    pace.anchor = None
+                    continue
+                if not paced:
+                    return True
+                if pace.anchor is None or pace.rate != self.rate:
+                    pace.anchor, pace.rate = (time.monotonic(), item.offset_s), self.rate
+                wall, offset = pace.anchor
+                remaining = wall + (item.offset_s - offset) / pace.rate - time.monotonic()  # type: ignore[operator]
+                if remaining <= 0:
+                    return True
+                self._wake.wait(timeout=remaining)
+
+    def _count_frame(self) -> None:
+        self.frames_emitted += 1
+        now = time.monotonic()
+        if self._last_frame_time is not None:
+            instant = 1.0 / max(now - self._last_frame_time, 1e-6)
+            self._measured_rate_hz = instant if self._measured_rate_hz == 0 else 0.8 * self._measured_rate_hz + 0.2 * instant
+        self._last_frame_time = now
+
+
+class _Pace:
+    """Wall time and source offset that the current pace counts from, and its rate."""
+
+    def __init__(self) -> None:
+        self.anchor: tuple[float, float] | None = None
+        self.rate = 1.0

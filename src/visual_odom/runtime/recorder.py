@@ -1,0 +1,75 @@
+"""What a run produced: frames, estimates and ground truth by stamp; written with ``--out``."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+from ..types import StampedPosition
+
+
+class Recorder:
+    """Collects estimates and ground truth, both keyed by the stamp of the frame they belong to."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._frame_stamps: set[int] = set()
+        self.last_frame_stamp: int | None = None
+        self.frames_published = 0
+        self.estimates: dict[int, StampedPosition] = {}
+        self.ground_truth: dict[int, StampedPosition] = {}
+        self._started = time.monotonic()
+
+    def add_frame(self, stamp_ns: int) -> None:
+        with self._lock:
+            self.frames_published += 1
+            self._frame_stamps.add(stamp_ns)
+            self.last_frame_stamp = stamp_ns
+
+    def add_ground_truth(self, position: StampedPosition) -> None:
+        with self._lock:
+            self.ground_truth[position.stamp_ns] = position
+
+    def add_estimate(self, position: StampedPosition) -> None:
+        with self._lock:
+            self.estimates[position.stamp_ns] = position
+
+    def reset(self) -> None:
+        """Forget everything: the source started over."""
+        with self._lock:
+            self._frame_stamps.clear()
+            self.last_frame_stamp = None
+            self.frames_published = 0
+            self.estimates.clear()
+            self.ground_truth.clear()
+            self._started = time.monotonic()
+
+    def summary(self) -> dict[str, object]:
+        with self._lock:
+            estimated = sum(1 for stamp in self.estimates if stamp in self._frame_stamps)
+            return {
+                "frames_published": self.frames_published,
+                "frames_with_estimate": estimated,
+                "frames_with_ground_truth": len(self.ground_truth),
+                "duration_s": round(time.monotonic() - self._started, 3),
+            }
+
+    def write(self, out_dir: Path) -> None:
+        """``estimated.tum``, ``groundtruth.tum`` (the frames that have an estimate) and ``run.json``."""
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with self._lock:
+            estimates = [self.estimates[s] for s in sorted(self.estimates)]
+            truth = [self.ground_truth[s] for s in sorted(self.ground_truth) if s in self.estimates]
+        write_tum(out_dir / "estimated.tum", estimates)
+        write_tum(out_dir / "groundtruth.tum", truth)
+        (out_dir / "run.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
+
+
+def write_tum(path: Path, positions: list[StampedPosition]) -> None:  # TODO(dedupe): trajectory_files
+    path.write_text("".join(
+        f"{p.stamp_ns / 1e9:.9f} {p.xyz[0]:.9f} {p.xyz[1]:.9f} {p.xyz[2]:.9f} "
+        f"{p.quat_xyzw[0]:.9f} {p.quat_xyzw[1]:.9f} {p.quat_xyzw[2]:.9f} {p.quat_xyzw[3]:.9f}\n"
+        for p in positions
+    ))

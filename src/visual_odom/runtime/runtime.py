@@ -1,0 +1,308 @@
+"""The runtime: one ROS 2 node that puts a source on the bus and listens for the estimates.
+
+For every frame it publishes bgr8 on ``/visual_odom/image_raw`` keeping the source's stamp;
+with a bag it also republishes the bag's own topics with their recorded QoS, as
+``ros2 bag play`` would. It implements ``RuntimeControls`` for the viewer.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import CameraInfo
+
+from .. import topics
+from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
+from ..dds import configure_middleware
+from ..images import encode_image
+from ..sources import FrameSource, SourceItem, open_source
+from ..types import CameraIntrinsics, Frame, StampedPosition, ns_to_stamp, stamp_to_ns
+from .controls import SourceStatus, StudentStatus
+from .playback import Playback
+from .recorder import Recorder
+from .student import StudentProcess
+
+log = logging.getLogger("visual_odom")
+
+LOCKSTEP_TIMEOUT_S = 10.0
+SUBSCRIBER_WAIT_S = 30.0
+DISCOVERY_SETTLE_S = 0.5
+IN_FLIGHT_S = 0.5
+
+
+def resolve_intrinsics(source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None) -> CameraIntrinsics:
+    """The bag's camera_info, else ``--calib``, else the exercise's KITTI matrix for bags and
+    live topics, else (video) an estimate from the frame size."""
+    if source.intrinsics is not None:
+        return source.intrinsics
+    if calib is not None:
+        return calib
+    if source.kind != "video":
+        return KITTI_EXERCISE_INTRINSICS
+    assert first is not None
+    height, width = first.image.shape[:2]
+    return estimate_intrinsics(width, height)
+
+
+def camera_info_message(intrinsics: CameraIntrinsics) -> CameraInfo:
+    msg = CameraInfo()
+    msg.header.frame_id = topics.CAMERA_FRAME_ID
+    msg.width, msg.height = intrinsics.width, intrinsics.height
+    msg.distortion_model = "plumb_bob"
+    msg.d = [0.0] * 5
+    msg.k = [float(v) for v in intrinsics.matrix.reshape(-1)]
+    msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    msg.p = [intrinsics.fx, 0.0, intrinsics.cx, 0.0, 0.0, intrinsics.fy, intrinsics.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    return msg
+
+
+class Runtime:
+    """Source, bus, student process and recorder of one session (``source=None``: live topics)."""
+
+    def __init__(
+        self,
+        source: FrameSource | None,
+        *,
+        calib: CameraIntrinsics | None = None,
+        rate: float = 1.0,
+        loop: bool = False,
+        lockstep: bool = False,
+        bridge: bool = True,
+        student_path: Path | None = None,
+        lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S,
+    ) -> None:
+        configure_middleware()
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("visual_odom_runtime", context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
+        self.executor.add_node(self.node)
+        self.recorder = Recorder()
+        self._calib = calib
+        self._bridge = bridge
+        self._lockstep_timeout_s = lockstep_timeout_s
+        self._console_listeners: list[Callable[[str], None]] = []
+        self._sources: dict[str, FrameSource] = {}
+        self._passthrough: dict[str, object] = {}
+        self._estimate_arrived = threading.Condition()
+        self._intrinsics: CameraIntrinsics | None = None
+        self._lockstep_timeouts = 0
+        self._image_pub = self.node.create_publisher(topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, topics.IMAGE_RAW.qos)
+        self._camera_info_pub = self.node.create_publisher(topics.CAMERA_INFO.msg_type, topics.CAMERA_INFO.name, topics.CAMERA_INFO.qos)
+        self.node.create_subscription(topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, self._on_estimate, topics.ESTIMATED_POINT.qos)
+        if source is None:
+            source = open_source(live=True, node=self.node)
+        self._add_source(source)
+        self.playback = Playback(source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None)
+        self.student = StudentProcess(student_path, self._console_line, self._student_exited) if student_path else None
+        self._spin_thread = threading.Thread(target=self.executor.spin, name="runtime-executor", daemon=True)
+
+    # --- life cycle
+    def start(self) -> None:
+        self._spin_thread.start()
+        if self.student is not None:
+            self.student.start()
+            self._wait_for_frame_subscriber()
+        self.playback.start()
+
+    def _wait_for_frame_subscriber(self) -> None:
+        """Hold the first frame until the student's process listens (or gave up), so none is lost."""
+        deadline = time.monotonic() + SUBSCRIBER_WAIT_S
+        while not self._student_listens() and self._student_may_answer():
+            if time.monotonic() > deadline:
+                log.warning("student code subscribes to none of the input topics; playing anyway")
+                return
+            time.sleep(0.02)  # rclpy offers no event for a new subscriber
+        # Our writers have matched the student's readers; give the readers the same moment to
+        # match our writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
+        time.sleep(DISCOVERY_SETTLE_S)
+
+    def _student_listens(self) -> bool:
+        """Some other node (not ours: the viewer shares it) subscribes to an input topic, and
+        our publisher has matched every subscriber the graph shows there."""
+        publishers = {topics.IMAGE_RAW.name: self._image_pub, **self._passthrough}
+        for name, publisher in publishers.items():
+            readers = self.node.get_subscriptions_info_by_topic(name)
+            foreign = [r for r in readers if (r.node_name, r.node_namespace) != (self.node.get_name(), self.node.get_namespace())]
+            if foreign and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
+                return True
+        return False
+
+    def close(self) -> None:
+        self.playback.stop()
+        if self.student is not None:
+            self.student.stop()
+        for source in self._sources.values():
+            source.close()
+        self.executor.shutdown(timeout_sec=2)
+        self.node.destroy_node()
+        if self.context.ok():
+            rclpy.shutdown(context=self.context)
+
+    # --- the bus
+    def _add_source(self, source: FrameSource) -> None:
+        self._sources[source.name] = source
+        for topic in source.passthrough_topics:
+            if topic.name not in self._passthrough:
+                msg_type = _rclpy_type(topic.msgtype)
+                self._passthrough[topic.name] = self.node.create_publisher(msg_type, topic.name, topic.qos)
+
+    def _emit(self, item: SourceItem) -> None:
+        if item.passthrough is not None:
+            name, raw = item.passthrough
+            self._passthrough[name].publish(raw)  # type: ignore[attr-defined]
+        if item.ground_truth is not None:
+            self.recorder.add_ground_truth(item.ground_truth)
+        if item.frame is not None and self._bridge:
+            if item.frame.index == 0:
+                self._publish_intrinsics(item.frame)
+            self.recorder.add_frame(item.frame.stamp_ns)
+            self._image_pub.publish(encode_image(item.frame.image, item.frame.stamp_ns, topics.CAMERA_FRAME_ID))
+
+    def _publish_intrinsics(self, first: Frame) -> None:
+        intrinsics = resolve_intrinsics(self.playback.source, self._calib, first)
+        if intrinsics.width == 0:
+            intrinsics = intrinsics._replace(width=first.image.shape[1], height=first.image.shape[0])
+        if intrinsics != self._intrinsics:
+            self._intrinsics = intrinsics
+            msg = camera_info_message(intrinsics)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(first.stamp_ns)
+            self._camera_info_pub.publish(msg)
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics | None:
+        return self._intrinsics
+
+    def _on_estimate(self, msg: object) -> None:
+        stamp_ns = stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)  # type: ignore[attr-defined]
+        p = msg.point  # type: ignore[attr-defined]
+        self.recorder.add_estimate(StampedPosition(stamp_ns, (p.x, p.y, p.z)))
+        with self._estimate_arrived:
+            self._estimate_arrived.notify_all()
+
+    def _wait_for_estimate(self, frame: Frame) -> None:
+        """Lockstep: hold the next frame until the student estimated this one (or timeout)."""
+        if self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s) == "timeout":
+            self._lockstep_timeouts += 1
+            log.warning("lockstep: no estimate for frame %d within %.0f s; going on", frame.index, self._lockstep_timeout_s)
+
+    def wait_for_estimate_of_last_frame(self, timeout_s: float) -> None:
+        if self.recorder.last_frame_stamp is not None:
+            self._wait_for_estimate_of(self.recorder.last_frame_stamp, timeout_s)
+
+    def _wait_for_estimate_of(self, stamp_ns: int, timeout_s: float) -> str:
+        """``arrived``, ``no student`` (ours is gone) or ``timeout``."""
+        deadline = time.monotonic() + timeout_s
+        with self._estimate_arrived:
+            while stamp_ns not in self.recorder.estimates:
+                if not self._student_may_answer():
+                    return "no student"
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return "timeout"
+                # woken by each estimate; the short bound notices a student that has gone
+                self._estimate_arrived.wait(timeout=min(remaining, 0.1))
+        return "arrived"
+
+    def _student_may_answer(self) -> bool:
+        """Our student process runs (or has just exited: its last messages may be in flight);
+        without one of ours, a node started elsewhere may answer."""
+        student = self.student
+        if student is None or student.running:
+            return True
+        return student.exited_at is not None and time.monotonic() - student.exited_at < IN_FLIGHT_S
+
+    # --- the student's output
+    def _console_line(self, line: str) -> None:
+        print(line, flush=True)
+        for listener in list(self._console_listeners):
+            listener(line)
+
+    def _student_exited(self, code: int) -> None:
+        with self._estimate_arrived:
+            self._estimate_arrived.notify_all()
+        if code == 0:
+            message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
+        else:
+            message = f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
+        log.warning(message) if code else log.info(message)
+        for listener in list(self._console_listeners):
+            listener(f"[visual-odom] {message}")
+
+    # --- RuntimeControls
+    def source_status(self) -> SourceStatus:
+        source = self.playback.source
+        return SourceStatus(
+            name=source.name,
+            kind=source.kind,
+            frame_index=self.playback.frames_emitted,
+            frame_count=source.frame_count,
+            rate_hz=self.playback.rate_hz,
+            playback_rate=self.playback.rate,
+            paused=self.playback.paused,
+            loop=self.playback.loop,
+            finished=self.playback.finished.is_set(),
+            has_ground_truth=source.has_ground_truth,
+        )
+
+    def student_status(self) -> StudentStatus:
+        return self.student.status() if self.student else StudentStatus("none", None, None)
+
+    def pause(self) -> None:
+        self.playback.pause()
+
+    def resume(self) -> None:
+        self.playback.resume()
+
+    def restart_source(self) -> None:
+        self.recorder.reset()
+        self._intrinsics = None
+        self.playback.restart()
+
+    def set_playback_rate(self, rate: float) -> None:
+        self.playback.set_rate(rate)
+
+    def set_loop(self, loop: bool) -> None:
+        self.playback.set_loop(loop)
+
+    def available_sources(self) -> list[str]:
+        return list(self._sources)
+
+    def switch_source(self, name: str) -> None:
+        source = self._sources[name]
+        self.recorder.reset()
+        self._intrinsics = None
+        self.playback.restart(source)
+
+    def use_video(self, path: Path) -> None:
+        source = open_source(video=path)
+        if source is None:
+            source = open_source(live=True, node=self.node)
+        self._add_source(source)
+        self.switch_source(source.name)
+
+    def restart_student(self) -> None:
+        if self.student is not None:
+            self.student.restart()
+
+    def stop_student(self) -> None:
+        if self.student is not None:
+            self.student.stop()
+
+    def add_console_listener(self, listener: Callable[[str], None]) -> None:
+        self._console_listeners.append(listener)
+
+
+def _rclpy_type(msgtype: str) -> type:
+    """``sensor_msgs/msg/Image`` -> the rclpy message class."""
+    package, _, name = msgtype.split("/")
+    module = __import__(f"{package}.msg", fromlist=[name])
+    return getattr(module, name)

@@ -1,0 +1,109 @@
+"""The student's file, run in its own process: output streamed, crashes contained."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from ..errors import StudentCodeError
+from .controls import StudentStatus
+
+_STOP_GRACE_S = 5.0
+
+
+def check_student_file(path: str | Path) -> Path:
+    """The student's file, resolved, once it exists and compiles; else one clear error."""
+    path = Path(path).resolve()
+    if not path.is_file():
+        raise StudentCodeError(f"student file {path} does not exist; give the path of your exercise .py file")
+    try:
+        compile(path.read_bytes(), str(path), "exec")
+    except SyntaxError as err:
+        raise StudentCodeError(
+            f"{path.name}:{err.lineno}: SyntaxError: {err.msg}; fix the file and run again"
+        ) from err
+    return path
+
+
+class StudentProcess:
+    """One run of the student's file at a time; ``restart`` re-reads it from disk."""
+
+    def __init__(self, path: Path, on_line: Callable[[str], None], on_exit: Callable[[int], None] | None = None) -> None:
+        self.path = path
+        self._on_line = on_line
+        self._on_exit = on_exit
+        self._process: subprocess.Popen[str] | None = None
+        self._lock = threading.Lock()
+        self._stopping = False
+        self.exited_at: float | None = None
+        """``time.monotonic()`` of the last exit, while what it published may still be in flight."""
+
+    def start(self) -> None:
+        with self._lock:
+            check_student_file(self.path)
+            self._stopping = False
+            self.exited_at = None
+            self._process = subprocess.Popen(
+                [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path)],
+                cwd=self.path.parent,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                bufsize=1,
+                start_new_session=True,  # its own process group: stopped as a whole, no orphans
+            )
+            threading.Thread(target=self._pump, args=(self._process,), name="student-output", daemon=True).start()
+
+    def _pump(self, process: subprocess.Popen[str]) -> None:
+        assert process.stdout is not None
+        for line in process.stdout:
+            self._on_line(line.rstrip("\n"))
+        code = process.wait()
+        self.exited_at = time.monotonic()
+        if self._on_exit is not None and not self._stopping:
+            self._on_exit(code)
+
+    def stop(self) -> None:
+        with self._lock:
+            process = self._process
+            if process is None or process.poll() is not None:
+                return
+            self._stopping = True  # an exit we caused is no crash
+            _signal_group(process, signal.SIGTERM)
+            try:
+                process.wait(timeout=_STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                _signal_group(process, signal.SIGKILL)
+                process.wait()
+
+    def restart(self) -> None:
+        self.stop()
+        self.start()
+
+    @property
+    def running(self) -> bool:
+        return self._process is not None and self._process.poll() is None
+
+    def status(self) -> StudentStatus:
+        process = self._process
+        if process is None:
+            return StudentStatus("none", None, str(self.path))
+        code = process.poll()
+        if code is None:
+            return StudentStatus("running", None, str(self.path))
+        state = "exited" if code == 0 or self._stopping else "crashed"
+        return StudentStatus(state, code, str(self.path))
+
+
+def _signal_group(process: subprocess.Popen[str], signum: int) -> None:
+    try:
+        os.killpg(process.pid, signum)
+    except ProcessLookupError:
+        pass

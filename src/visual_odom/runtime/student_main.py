@@ -1,0 +1,36 @@
+"""Entry point of the student's process: run the file as ``__main__`` from its own folder."""
+
+from __future__ import annotations
+
+import runpy
+import signal
+import sys
+import traceback
+from pathlib import Path
+
+from visual_odom.dds import exit_process
+
+
+def main() -> int:
+    path = Path(sys.argv[1])
+    sys.argv = [str(path), *sys.argv[2:]]
+    sys.path.insert(0, str(path.parent))
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    try:
+        runpy.run_path(str(path), run_name="__main__")
+    except KeyboardInterrupt:
+        return 0
+    except SystemExit as exit_:
+        return exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 1)
+    except BaseException as err:  # the student's bug: show their frames, not ours
+        tb = err.__traceback__
+        while tb is not None and Path(tb.tb_frame.f_code.co_filename).resolve() != path.resolve():
+            tb = tb.tb_next
+        traceback.print_exception(type(err), err, tb or err.__traceback__, file=sys.stdout)
+        sys.stdout.flush()
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    exit_process(main())

@@ -1,0 +1,81 @@
+"""Image decoding of every supported encoding, row padding, and clear errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import Image
+
+from visual_odom.errors import ImageEncodingError
+from visual_odom.images import TYPESTORE, decode_image, encode_image, image_to_bgr
+
+RNG = np.random.default_rng(0)
+BGR = RNG.integers(0, 256, (5, 7, 3), dtype=np.uint8)
+GRAY = RNG.integers(0, 256, (5, 7), dtype=np.uint8)
+
+
+def _raw_image(pixels: np.ndarray, encoding: str, padding: int = 0, big_endian: bool = False) -> bytes:
+    """A real rclpy Image, serialized by rclpy: what a publisher puts on the wire."""
+    height, width = pixels.shape[:2]
+    rows = pixels.reshape(height, -1).view(np.uint8)
+    padded = np.zeros((height, rows.shape[1] + padding), np.uint8)
+    padded[:, : rows.shape[1]] = rows
+    msg = Image(height=height, width=width, encoding=encoding, is_bigendian=int(big_endian), step=padded.shape[1])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
+    msg.data = padded.tobytes()
+    return serialize_message(msg)
+
+
+def _decode(raw: bytes) -> np.ndarray:
+    return image_to_bgr(TYPESTORE.deserialize_cdr(raw, "sensor_msgs/msg/Image"))
+
+
+@pytest.mark.parametrize("padding", [0, 3])
+@pytest.mark.parametrize(
+    ("encoding", "pixels", "expected"),
+    [
+        ("bgr8", BGR, BGR),
+        ("8UC3", BGR, BGR),
+        ("rgb8", BGR[:, :, ::-1].copy(), BGR),
+        ("bgra8", np.dstack([BGR, np.full(GRAY.shape, 9, np.uint8)]), BGR),
+        ("rgba8", np.dstack([BGR[:, :, ::-1], np.full(GRAY.shape, 9, np.uint8)]), BGR),
+        ("mono8", GRAY, np.dstack([GRAY] * 3)),
+        ("8UC1", GRAY, np.dstack([GRAY] * 3)),
+        ("mono16", GRAY.astype(np.uint16) << 8, np.dstack([GRAY] * 3)),
+    ],
+)
+def test_every_encoding_decodes_to_bgr(encoding: str, pixels: np.ndarray, expected: np.ndarray, padding: int) -> None:
+    image = _decode(_raw_image(pixels, encoding, padding))
+    assert image.dtype == np.uint8 and image.shape == expected.shape
+    np.testing.assert_array_equal(image, expected)
+    image[0, 0] = 0  # the caller may modify what it gets
+
+
+def test_big_endian_mono16() -> None:
+    pixels = (GRAY.astype(np.uint16) << 8).astype(">u2")
+    np.testing.assert_array_equal(_decode(_raw_image(pixels, "mono16", big_endian=True))[:, :, 0], GRAY)
+
+
+def test_unsupported_encoding_is_a_clear_error() -> None:
+    with pytest.raises(ImageEncodingError, match="'yuv422'.*publish one of"):
+        _decode(_raw_image(GRAY, "yuv422"))
+
+
+def test_truncated_data_is_a_clear_error() -> None:
+    msg = Image(height=5, width=7, encoding="bgr8", step=21)
+    msg.data = bytes(50)
+    with pytest.raises(ImageEncodingError, match="malformed"):
+        _decode(serialize_message(msg))
+
+
+@pytest.mark.parametrize("pixels", [BGR, GRAY])
+def test_encoded_images_are_what_rclpy_reads(pixels: np.ndarray) -> None:
+    raw = encode_image(pixels, 7_000_000_123, "cam")
+    msg = deserialize_message(raw, Image)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (7, 123, "cam")
+    assert msg.encoding == ("bgr8" if pixels.ndim == 3 else "mono8")
+    np.testing.assert_array_equal(np.frombuffer(bytes(msg.data), np.uint8).reshape(pixels.shape), pixels)
+    stamp_ns, decoded = decode_image(raw)
+    assert stamp_ns == 7_000_000_123
+    np.testing.assert_array_equal(decoded, pixels if pixels.ndim == 3 else np.dstack([pixels] * 3))

@@ -1,0 +1,79 @@
+"""What goes out on the bus: ``play`` with recorded QoS, and every topic of a running exercise."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+from geometry_msgs.msg import PoseStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+
+from conftest import REPO, run_cli, start_cli, stop_cli, wait_until
+from visual_odom import topics
+from visual_odom.types import stamp_to_ns
+
+
+def _offered(node, name: str) -> dict[str, tuple[str, ReliabilityPolicy, DurabilityPolicy]]:  # type: ignore[no-untyped-def]
+    """What each publisher offers (DDS discovery carries no history depth)."""
+    return {
+        info.node_name: (info.topic_type, info.qos_profile.reliability, info.qos_profile.durability)
+        for info in node.get_publishers_info_by_topic(name)
+    }
+
+
+def test_play_publishes_recorded_qos_and_every_message(kitti_bag: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
+    received: dict[str, set[int]] = {"image": set(), "gt": set(), "gt_reliable": set()}
+    done = threading.Condition()
+
+    def keep(key: str):  # type: ignore[no-untyped-def]
+        def callback(msg) -> None:  # type: ignore[no-untyped-def]
+            with done:
+                received[key].add(stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec))
+                done.notify_all()
+        return callback
+
+    best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    ros_node.create_subscription(Image, topics.KITTI_IMAGE.name, keep("image"), best_effort)
+    ros_node.create_subscription(PoseStamped, topics.GT_POSE.name, keep("gt"), best_effort)
+    ros_node.create_subscription(PoseStamped, topics.GT_POSE.name, keep("gt_reliable"), QoSProfile(depth=10))
+    player = start_cli("play", kitti_bag, "--rate", "5", "--loop")
+    try:
+        with done:  # a whole pass of the loop, whenever discovery let us join
+            assert done.wait_for(lambda: len(received["image"]) == 20 and len(received["gt"]) == 20, timeout=60)
+        offered_gt = _offered(ros_node, topics.GT_POSE.name)
+        assert list(offered_gt.values()) == [("geometry_msgs/msg/PoseStamped", ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)]
+        assert list(_offered(ros_node, topics.KITTI_IMAGE.name).values())[0][:2] == ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE)
+        assert received["gt_reliable"] == set()  # as with a real KITTI bag: RELIABLE gets nothing
+        assert received["gt"] == received["image"]
+    finally:
+        code, _, err = stop_cli(player)
+    assert code in (0, 130), err
+
+
+def test_every_topic_of_a_running_exercise_has_its_type_and_qos(kitti_bag: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
+    runner = start_cli("run", REPO / "exercises" / "visual_odom" / "template.py", "--bag", kitti_bag, "--rate", "0.5", "--no-gui")
+    expected = {
+        topics.IMAGE_RAW.name: ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
+        topics.CAMERA_INFO.name: ("sensor_msgs/msg/CameraInfo", ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL),
+        topics.GT_POSE.name: ("geometry_msgs/msg/PoseStamped", ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE),
+        topics.KITTI_IMAGE.name: ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
+        topics.ESTIMATED_POINT.name: ("geometry_msgs/msg/PointStamped", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
+        topics.IMAGE_DEBUG.name: ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
+        topics.LOOP_RATE.name: ("std_msgs/msg/Float32", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
+    }
+    try:
+        assert wait_until(lambda: all(_offered(ros_node, name) for name in expected), timeout=30)
+        for name, offered in expected.items():
+            assert set(_offered(ros_node, name).values()) == {offered}, name
+    finally:
+        code, _, err = stop_cli(runner)
+    assert code == 130, err
+    assert "interrupted" in err
+
+
+def test_info_lists_topics_types_counts_and_qos(kitti_bag: Path) -> None:
+    result = run_cli("info", kitti_bag)
+    assert result.returncode == 0, result.stderr
+    for text in (topics.KITTI_IMAGE.name, topics.GT_POSE.name, "geometry_msgs/msg/PoseStamped", "BEST_EFFORT", "20"):
+        assert text in result.stdout

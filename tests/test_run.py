@@ -1,0 +1,162 @@
+"""``visual-odom run`` end to end: HAL and ROS 2-direct files in their own process, real bags."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import REPO, run_cli
+
+TEMPLATES = REPO / "exercises" / "visual_odom"
+
+HAL_RECORDING_FRAMES = """
+import json, WebGUI
+seen = []
+while len(seen) < {frames}:
+    image = WebGUI.getImage()
+    if image is None or (seen and WebGUI.getFrameIndex() == seen[-1]):
+        continue
+    seen.append(WebGUI.getFrameIndex())
+    assert image.shape == ({height}, {width}, 3) and image.dtype.name == "uint8"
+    gt = WebGUI.getGT()
+    WebGUI.showEstimatedPoint(gt if gt is not None else [len(seen), 0, 0])
+json.dump({{"seen": seen, "K": WebGUI.getCameraMatrix().tolist()}}, open("seen.json", "w"))
+"""
+
+
+def _tum(path: Path) -> np.ndarray:
+    return np.loadtxt(path, ndmin=2)
+
+
+def test_hal_file_in_lockstep_gets_every_frame_once_and_pairs_ground_truth(kitti_bag: Path, tmp_path: Path) -> None:
+    student = tmp_path / "exercise.py"
+    student.write_text(HAL_RECORDING_FRAMES.format(frames=20, height=376, width=1241))
+    result = run_cli("run", student, "--bag", kitti_bag, "--lockstep", "--no-gui", "--out", tmp_path / "out")
+    assert result.returncode == 0, result.stderr
+    seen = json.loads((tmp_path / "seen.json").read_text())  # written in the file's own folder
+    assert seen["seen"] == list(range(20))
+    np.testing.assert_allclose(seen["K"], [[718.856, 0, 607.1928], [0, 718.856, 185.2157], [0, 0, 1]])
+    summary = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert summary["frames_published"] == 20 and summary["frames_with_estimate"] == 20
+    estimated, truth = _tum(tmp_path / "out" / "estimated.tum"), _tum(tmp_path / "out" / "groundtruth.tum")
+    assert estimated.shape == (20, 8)
+    # getGT() belongs to the frame getImage() returned: estimate == ground truth at every stamp
+    np.testing.assert_allclose(estimated[:, :4], truth[:, :4], atol=1e-9)
+    assert np.linalg.norm(truth[-1, 1:4]) > 1.0  # the car moved: a stale pairing would show
+
+
+def test_ros2_direct_template_runs_through_the_same_command(kitti_bag: Path, tmp_path: Path) -> None:
+    result = run_cli("run", TEMPLATES / "ros2_direct_template.py", "--bag", kitti_bag, "--lockstep", "--no-gui", "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "run.json").read_text())
+    assert summary["frames_published"] == 20 and summary["frames_with_estimate"] == 20
+
+
+ROS2_DIRECT_AFTER_WEBGUI = """
+import WebGUI, rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from geometry_msgs.msg import PointStamped, PoseStamped
+assert rclpy.ok()  # importing WebGUI initialised rclpy
+rclpy.init()       # ...and a ROS 2-direct script's own init still works
+node = Node("direct")
+pub = node.create_publisher(PointStamped, "/webgui/estimated_point", 10)
+count = 0
+def on_pose(msg):
+    global count
+    out = PointStamped(header=msg.header)
+    out.point.x, out.point.y, out.point.z = msg.pose.position.x, msg.pose.position.y, msg.pose.position.z
+    pub.publish(out)
+    count += 1
+node.create_subscription(PoseStamped, "/kitti/gt/pose", on_pose, QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+import time
+deadline = time.monotonic() + 60
+while count < 20 and time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=1.0)
+node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+def test_ros2_direct_node_after_importing_webgui_gets_best_effort_ground_truth(kitti_bag: Path, tmp_path: Path) -> None:
+    student = tmp_path / "direct.py"
+    student.write_text(ROS2_DIRECT_AFTER_WEBGUI)
+    result = run_cli("run", student, "--bag", kitti_bag, "--rate", "4", "--no-gui", "--out", tmp_path / "out")
+    assert result.returncode == 0, result.stdout + result.stderr
+    estimated = _tum(tmp_path / "out" / "estimated.tum")
+    truth = _tum(tmp_path / "out" / "groundtruth.tum")
+    assert len(estimated) == 20
+    np.testing.assert_allclose(estimated[:, 1:4], truth[:, 1:4], atol=1e-9)
+
+
+CRASHING = """
+import WebGUI
+frames = 0
+last = -1
+while True:
+    image = WebGUI.getImage()
+    if image is None or WebGUI.getFrameIndex() == last:
+        continue
+    last = WebGUI.getFrameIndex()
+    WebGUI.showEstimatedPoint([0, 0, 0])
+    frames += 1
+    if frames == 3:
+        print("about to fail")
+        raise ZeroDivisionError("student bug")
+"""
+
+
+def test_student_exception_shows_traceback_and_runtime_keeps_serving(kitti_bag: Path, tmp_path: Path) -> None:
+    student = tmp_path / "crash.py"
+    student.write_text(CRASHING)
+    result = run_cli("run", student, "--bag", kitti_bag, "--rate", "5", "--no-gui", "--out", tmp_path / "out")
+    assert result.returncode == 1
+    assert "about to fail" in result.stdout
+    assert 'crash.py", line 14' in result.stdout and "ZeroDivisionError: student bug" in result.stdout
+    assert "runpy" not in result.stdout  # the student's frames, not the runner's
+    assert "crashed (exit code 1)" in result.stderr
+    summary = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert summary["frames_published"] == 20  # the source went on to the end
+    assert summary["frames_with_estimate"] == 3
+
+
+def test_video_source_runs_the_template(video_file: Path, tmp_path: Path) -> None:
+    result = run_cli("run", TEMPLATES / "template.py", "--video", video_file, "--lockstep", "--no-gui", "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "run.json").read_text())
+    assert summary["frames_published"] == 40 and summary["frames_with_estimate"] == 40
+    assert summary["frames_with_ground_truth"] == 0
+    assert (tmp_path / "groundtruth.tum").read_text() == ""
+    assert "end of input: video kitti00_40f.mp4" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("make_args", "message"),
+    [
+        (lambda t, bag: ["run", t / "missing.py", "--bag", bag], "student file .*missing.py does not exist"),
+        (lambda t, bag: ["run", t / "bad.py", "--bag", bag], r"bad.py:2: SyntaxError: .*fix the file"),
+        (lambda t, bag: ["run", TEMPLATES / "template.py", "--bag", t / "nope"], "nope"),
+        (lambda t, bag: ["run", TEMPLATES / "template.py", "--video", t / "bad.py"], "no video frames|cannot open"),
+        (lambda t, bag: ["run", TEMPLATES / "template.py", "--video", t / "empty.mp4"], "no video frames|cannot open"),
+        (lambda t, bag: ["run", TEMPLATES / "template.py", "--bag", bag, "--calib", t / "bad.py"], "P0|calib"),
+    ],
+    ids=["missing-file", "syntax-error", "missing-bag", "not-a-video", "empty-video", "bad-calib"],
+)
+def test_bad_input_is_one_line_and_exit_1(make_args, message: str, kitti_bag: Path, tmp_path: Path) -> None:
+    import re
+
+    (tmp_path / "bad.py").write_text("x = 1\ndef (:\n")
+    (tmp_path / "empty.mp4").write_bytes(b"")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("earlier results")
+    result = run_cli(*make_args(tmp_path, kitti_bag), "--no-gui", "--out", out)
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("visual-odom: error: "), result.stderr
+    assert re.search(message, lines[0])
+    assert "Traceback" not in result.stderr + result.stdout
+    assert (out / "keep.txt").read_text() == "earlier results" and sorted(p.name for p in out.iterdir()) == ["keep.txt"]
