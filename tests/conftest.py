@@ -64,6 +64,9 @@ def ros_node():  # type: ignore[no-untyped-def]
     context = Context()
     rclpy.init(context=context)
     node = rclpy.create_node("test_probe", context=context)
+    # Entities created while the executor waits join its wait set when it next wakes: a timer
+    # wakes it, so a test's subscriptions made after this fixture start receiving at once.
+    node.create_timer(0.05, lambda: None)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     thread = threading.Thread(target=executor.spin, daemon=True)

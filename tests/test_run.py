@@ -160,3 +160,46 @@ def test_bad_input_is_one_line_and_exit_1(make_args, message: str, kitti_bag: Pa
     assert re.search(message, lines[0])
     assert "Traceback" not in result.stderr + result.stdout
     assert (out / "keep.txt").read_text() == "earlier results" and sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+
+
+def _bag_with_wrong_image_type(path: Path) -> Path:
+    from rosbags.rosbag2 import Writer
+
+    from visual_odom import topics
+    from visual_odom.images import TYPESTORE
+
+    with Writer(path, version=9) as writer:
+        connection = writer.add_connection(topics.KITTI_IMAGE.name, "std_msgs/msg/String", typestore=TYPESTORE)
+        msg = TYPESTORE.types["std_msgs/msg/String"](data="not an image")
+        writer.write(connection, 1, TYPESTORE.serialize_cdr(msg, "std_msgs/msg/String"))
+    return path
+
+
+@pytest.mark.parametrize("case", ["no-metadata", "corrupt-db3", "no-image-topic", "wrong-type"])
+def test_bad_bags_are_one_line_and_exit_1(case: str, kitti_bag: Path, tmp_path: Path) -> None:
+    import re
+    import shutil
+
+    from bagfactory import write_bag
+
+    bag = tmp_path / case
+    if case == "no-metadata":
+        bag.mkdir()
+        expected = "metadata.yaml"
+    elif case == "corrupt-db3":
+        shutil.copytree(kitti_bag, bag)
+        (db3,) = bag.glob("*.db3")
+        db3.write_bytes(b"this is no sqlite database" * 100)
+        expected = "corrupt|cannot read|not a"
+    elif case == "no-image-topic":
+        write_bag(bag)
+        expected = r"/kitti/camera/gray/left/image_raw.*/chatter|/chatter.*/kitti/camera/gray/left/image_raw"
+    else:
+        _bag_with_wrong_image_type(bag)
+        expected = "std_msgs/msg/String"
+    result = run_cli("run", TEMPLATES / "template.py", "--bag", bag, "--no-gui")
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("visual-odom: error: "), result.stderr
+    assert re.search(expected, lines[0]), lines[0]
+    assert "Traceback" not in result.stderr + result.stdout

@@ -150,16 +150,20 @@ class HalClient:
             return self._camera_matrix.copy()  # type: ignore[union-attr]
 
     def show_image(self, image: object) -> None:
-        self._debug_pub.publish(encode_image(as_display_image(image), self._returned_stamp_ns or time.time_ns(), topics.CAMERA_FRAME_ID))
+        self._debug_pub.publish(encode_image(as_display_image(image), self._stamp_ns(), topics.CAMERA_FRAME_ID))
 
     def show_estimated_point(self, point: Sequence[float]) -> None:
         x, y, z = as_point(point)
         msg = PointStamped()
-        sec, nanosec = ns_to_stamp(self._returned_stamp_ns if self._returned_stamp_ns is not None else time.time_ns())
+        sec, nanosec = ns_to_stamp(self._stamp_ns())
         msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
         msg.header.frame_id = topics.WORLD_FRAME_ID
         msg.point.x, msg.point.y, msg.point.z = x, y, z
         self._point_pub.publish(msg)
+
+    def _stamp_ns(self) -> int:
+        """The stamp of the frame getImage() last returned (now, before the first)."""
+        return self._returned_stamp_ns if self._returned_stamp_ns is not None else time.time_ns()
 
     def publish_loop_rate(self, rate_hz: float) -> None:
         self._rate_pub.publish(Float32(data=float(rate_hz)))

@@ -17,6 +17,8 @@ class Recorder:
         self._lock = threading.Lock()
         self._frame_stamps: set[int] = set()
         self.last_frame_stamp: int | None = None
+        self.published_at: dict[int, float] = {}
+        """``time.monotonic()`` at which each frame went out, by stamp (for latency figures)."""
         self.frames_published = 0
         self.estimates: dict[int, StampedPosition] = {}
         self.ground_truth: dict[int, StampedPosition] = {}
@@ -27,6 +29,7 @@ class Recorder:
             self.frames_published += 1
             self._frame_stamps.add(stamp_ns)
             self.last_frame_stamp = stamp_ns
+            self.published_at[stamp_ns] = time.monotonic()
 
     def add_ground_truth(self, position: StampedPosition) -> None:
         with self._lock:
@@ -41,6 +44,7 @@ class Recorder:
         with self._lock:
             self._frame_stamps.clear()
             self.last_frame_stamp = None
+            self.published_at.clear()
             self.frames_published = 0
             self.estimates.clear()
             self.ground_truth.clear()
