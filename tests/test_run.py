@@ -203,3 +203,60 @@ def test_bad_bags_are_one_line_and_exit_1(case: str, kitti_bag: Path, tmp_path: 
     assert len(lines) == 1 and lines[0].startswith("visual-odom: error: "), result.stderr
     assert re.search(expected, lines[0]), lines[0]
     assert "Traceback" not in result.stderr + result.stdout
+
+
+def _processes_running(path: Path) -> list[int]:
+    """PIDs whose command line names ``path``."""
+    found = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and str(path) in (proc / "cmdline").read_bytes().decode(errors="replace"):
+                found.append(int(proc.name))
+        except OSError:
+            pass
+    return found
+
+
+def test_sigterm_stops_everything_and_leaves_no_process(kitti_bag: Path, tmp_path: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
+    from conftest import start_cli, stop_cli
+
+    student = tmp_path / "forever.py"
+    student.write_text((TEMPLATES / "template.py").read_text())
+    import threading
+
+    from geometry_msgs.msg import PointStamped
+
+    estimating = threading.Event()
+    ros_node.create_subscription(PointStamped, "/webgui/estimated_point", lambda _: estimating.set(), 10)
+    runner = start_cli("run", student, "--bag", kitti_bag, "--loop", "--no-gui", "--out", tmp_path / "out")
+    try:
+        assert estimating.wait(timeout=30)
+        assert len(set(_processes_running(student)) - {runner.pid}) == 1  # the student's own process
+    finally:
+        code, _, err = stop_cli(runner)
+    assert code == 130, err
+    assert set(_processes_running(student)) - {runner.pid} == set()
+    assert json.loads((tmp_path / "out" / "run.json").read_text())["frames_published"] > 0  # nothing lost
+
+
+def test_importing_the_hal_only_initialises_rclpy() -> None:
+    import subprocess
+    import sys
+
+    script = (
+        "import WebGUI, Frequency, rclpy, visual_odom.hal as hal\n"
+        "assert rclpy.ok() and hal._client is None\n"
+        "print('ok')\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and result.stdout.strip() == "ok", result.stderr
+
+
+def test_video_without_calibration_gets_estimated_intrinsics(video_file: Path, tmp_path: Path) -> None:
+    student = tmp_path / "k.py"
+    student.write_text("import json, WebGUI\njson.dump(WebGUI.getCameraMatrix().tolist(), open('k.json', 'w'))\n")
+    result = run_cli("run", student, "--video", video_file, "--rate", "10", "--no-gui")
+    assert result.returncode == 0, result.stdout + result.stderr
+    k = np.array(json.loads((tmp_path / "k.json").read_text()))
+    assert k[0, 2] == pytest.approx(1239 / 2) and k[1, 2] == pytest.approx(375 / 2)
+    assert k[0, 0] == pytest.approx(1240 / (2 * np.tan(np.radians(30))), rel=1e-6) and k[0, 0] == k[1, 1]

@@ -131,3 +131,13 @@ def test_lockstep_gate_holds_each_frame(video_file: Path) -> None:
         released.release()
     assert playback.finished.wait(timeout=5) and gated == list(range(10))
     playback.stop()
+
+
+def test_loop_starts_over_until_turned_off(video_file: Path) -> None:
+    playback, emitted = _record({"rate": 100.0, "loop": True}, video_file)
+    playback.start()
+    assert not playback.finished.wait(timeout=0.5)
+    assert len(emitted) > 10  # went round at least once
+    playback.set_loop(False)
+    assert playback.finished.wait(timeout=10) and len(emitted) % 10 == 0
+    playback.stop()
