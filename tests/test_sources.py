@@ -141,3 +141,12 @@ def test_loop_starts_over_until_turned_off(video_file: Path) -> None:
     playback.set_loop(False)
     assert playback.finished.wait(timeout=10) and len(emitted) % 10 == 0
     playback.stop()
+
+
+def test_bag_max_frames_ends_after_those_frames_and_their_ground_truth(kitti_bag: Path) -> None:
+    source = open_source(bag=kitti_bag, max_frames=5)
+    items = list(source.items())
+    frames = [i.frame for i in items if i.frame]
+    truth = [i.ground_truth for i in items if i.ground_truth]
+    assert source.frame_count == 5 and len(frames) == 5
+    assert [t.stamp_ns for t in truth] == [f.stamp_ns for f in frames]

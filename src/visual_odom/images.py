@@ -59,7 +59,10 @@ def image_to_bgr(msg: object) -> np.ndarray:
             f"image message is malformed ({width}x{height} {encoding}, step {step}, "
             f"{data.size} bytes of data); check the publisher's height, width and step"
         )
-    rows = np.lib.stride_tricks.as_strided(data, shape=(height, row_bytes), strides=(step, 1))
+    if step == row_bytes:  # the common case: a view, no copy yet
+        rows = data[: height * row_bytes].reshape(height, row_bytes)
+    else:  # padded rows: copy without the padding
+        rows = np.lib.stride_tricks.as_strided(data, shape=(height, row_bytes), strides=(step, 1))
     pixels = np.ascontiguousarray(rows).view(dtype)
     if itemsize == 2:
         big_endian = bool(msg.is_bigendian)  # type: ignore[attr-defined]

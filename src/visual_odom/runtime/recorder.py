@@ -19,6 +19,8 @@ class Recorder:
         self.last_frame_stamp: int | None = None
         self.published_at: dict[int, float] = {}
         """``time.monotonic()`` at which each frame went out, by stamp (for latency figures)."""
+        self.estimated_at: dict[int, float] = {}
+        """``time.monotonic()`` at which the first estimate of each stamp came in."""
         self.frames_published = 0
         self.estimates: dict[int, StampedPosition] = {}
         self.ground_truth: dict[int, StampedPosition] = {}
@@ -38,6 +40,7 @@ class Recorder:
     def add_estimate(self, position: StampedPosition) -> None:
         with self._lock:
             self.estimates[position.stamp_ns] = position
+            self.estimated_at.setdefault(position.stamp_ns, time.monotonic())
 
     def reset(self) -> None:
         """Forget everything: the source started over."""
@@ -45,10 +48,20 @@ class Recorder:
             self._frame_stamps.clear()
             self.last_frame_stamp = None
             self.published_at.clear()
+            self.estimated_at.clear()
             self.frames_published = 0
             self.estimates.clear()
             self.ground_truth.clear()
             self._started = time.monotonic()
+
+    def turnaround_ms(self) -> list[float]:
+        """Per frame with an estimate: from the frame going out to its estimate coming in."""
+        with self._lock:
+            return [
+                (self.estimated_at[stamp] - sent) * 1e3
+                for stamp, sent in self.published_at.items()
+                if stamp in self.estimated_at
+            ]
 
     def summary(self) -> dict[str, object]:
         with self._lock:

@@ -77,6 +77,7 @@ class Runtime:
         lockstep: bool = False,
         bridge: bool = True,
         student_path: Path | None = None,
+        student_args: tuple[str, ...] = (),
         lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S,
     ) -> None:
         configure_middleware()
@@ -102,7 +103,9 @@ class Runtime:
             source = open_source(live=True, node=self.node)
         self._add_source(source)
         self.playback = Playback(source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None)
-        self.student = StudentProcess(student_path, self._console_line, self._student_exited) if student_path else None
+        self.student = (
+            StudentProcess(student_path, self._console_line, self._student_exited, student_args) if student_path else None
+        )
         self._spin_thread = threading.Thread(target=self.executor.spin, name="runtime-executor", daemon=True)
 
     # --- life cycle

@@ -34,8 +34,16 @@ def check_student_file(path: str | Path) -> Path:
 class StudentProcess:
     """One run of the student's file at a time; ``restart`` re-reads it from disk."""
 
-    def __init__(self, path: Path, on_line: Callable[[str], None], on_exit: Callable[[int], None] | None = None) -> None:
+    def __init__(
+        self,
+        path: Path,
+        on_line: Callable[[str], None],
+        on_exit: Callable[[int], None] | None = None,
+        args: tuple[str, ...] = (),
+    ) -> None:
         self.path = path
+        self.args = args
+        """Command-line arguments the file sees in ``sys.argv[1:]``."""
         self._on_line = on_line
         self._on_exit = on_exit
         self._process: subprocess.Popen[str] | None = None
@@ -50,7 +58,7 @@ class StudentProcess:
             self._stopping = False
             self.exited_at = None
             self._process = subprocess.Popen(
-                [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path)],
+                [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path), *self.args],
                 cwd=self.path.parent,
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,

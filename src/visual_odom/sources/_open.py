@@ -18,14 +18,17 @@ def open_source(
     node: Node | None = None,
     fps: float | None = None,
     start_s: float = 0.0,
+    max_frames: int | None = None,
 ) -> FrameSource:
-    """Open exactly one of a bag, a video file or the live topics (which need a node)."""
+    """Open exactly one of a bag, a video file or the live topics (which need a node).
+
+    ``max_frames`` ends a bag after that many frames (and what was recorded with them)."""
     if sum((bag is not None, video is not None, live)) != 1:
         raise VisualOdomError("give exactly one input: --bag BAG, --video FILE or --live")
     if bag is not None:
         from .bag import BagSource
 
-        return BagSource(bag, start_s=start_s)
+        return BagSource(bag, start_s=start_s, max_frames=max_frames)
     if video is not None:
         from .video import VideoSource
 

@@ -20,14 +20,17 @@ log = logging.getLogger(__name__)
 class BagSource:
     kind = "bag"
 
-    def __init__(self, path: str | Path, start_s: float = 0.0) -> None:
+    def __init__(self, path: str | Path, start_s: float = 0.0, max_frames: int | None = None) -> None:
         self.reader = BagReader(path)
         self.image_topic = self.reader.require_topic(topics.KITTI_IMAGE.name, topics.KITTI_IMAGE.type_name)
         self.has_ground_truth = topics.GT_POSE.name in self.reader.topics
         if self.has_ground_truth:
             self.reader.require_topic(topics.GT_POSE.name, topics.GT_POSE.type_name)
         self.start_ns = self.reader.start_ns + round(start_s * 1e9)
-        self.frame_count: int | None = self.image_topic.count
+        self.max_frames = max_frames
+        self.frame_count: int | None = (
+            self.image_topic.count if max_frames is None else min(max_frames, self.image_topic.count)
+        )
         self.name = f"bag {self.reader.path.name}"
         self.passthrough_topics = [
             PassthroughTopic(topic.name, topic.msgtype, topic.qos) for topic in self.reader.topics.values()
@@ -49,6 +52,8 @@ class BagSource:
             offset_s = (log_ns - self.start_ns) / 1e9
             item = SourceItem(offset_s, passthrough=(topic.name, raw))
             if topic.name == topics.KITTI_IMAGE.name:
+                if index == self.max_frames:
+                    return
                 msg = self.reader.deserialize(raw, topic.msgtype)
                 try:
                     image = image_to_bgr(msg)
