@@ -1,0 +1,28 @@
+"""Reference monocular visual odometry: images and intrinsics in, relative motions out.
+
+Frames: every pose and position is in a camera optical frame (x right, y down, z forward,
+metres); integrated poses are those of the camera at each frame in camera 0 at frame 0 (the
+KITTI ``poses.txt`` convention). Scale comes from a separate, swappable policy::
+
+    odometer = Odometer(MonocularOdometry(intrinsics), GroundPlaneScale(GroundPlaneParams(1.65)))
+    motion, pose = odometer.process(image)   # pose: 4×4, camera → camera 0
+"""
+
+from ._integrate import Odometer, PoseIntegrator
+from ._odometer import MonocularOdometry
+from ._scale import GroundPlaneParams, GroundPlaneScale, GroundTruthScale, ScalePolicy, UnitScale
+from ._types import MotionEstimate, OdometryError, OdometryParams
+
+__all__ = [
+    "GroundPlaneParams",
+    "GroundPlaneScale",
+    "GroundTruthScale",
+    "MonocularOdometry",
+    "MotionEstimate",
+    "Odometer",
+    "OdometryError",
+    "OdometryParams",
+    "PoseIntegrator",
+    "ScalePolicy",
+    "UnitScale",
+]

@@ -1,0 +1,102 @@
+"""Corners spread over the image (FAST + bucketing) and their Lucas-Kanade tracks.
+
+Bucketing keeps the strongest corners of every grid cell rather than of the whole image: the
+weakly textured road keeps corners too (the ground-plane scale needs them) and no single
+textured building dominates the geometry.
+
+OpenCV's Python binding cannot hand a pyramid from ``buildOpticalFlowPyramid`` to
+``calcOpticalFlowPyrLK`` (opencv/opencv#4777), so each LK call builds the pyramids it needs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from ._types import OdometryParams
+
+_LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.03)
+
+
+class Tracks(NamedTuple):
+    """Corner positions (N×2 float32 pixels) in the keyframe and in the latest frame."""
+
+    keyframe: np.ndarray
+    latest: np.ndarray
+
+    @classmethod
+    def empty(cls) -> Tracks:
+        return cls(np.empty((0, 2), np.float32), np.empty((0, 2), np.float32))
+
+    @property
+    def size(self) -> int:
+        return len(self.latest)
+
+    def select(self, keep: np.ndarray) -> Tracks:
+        return Tracks(self.keyframe[keep], self.latest[keep])
+
+
+def detect_corners(gray: np.ndarray, existing: np.ndarray, params: OdometryParams) -> np.ndarray:
+    """New corners (N×2 float32) for the buckets that the ``existing`` points leave unfilled."""
+    height, width = gray.shape
+    keypoints = cv2.FastFeatureDetector.create(params.fast_threshold).detect(gray)
+    if not keypoints:
+        return np.empty((0, 2), np.float32)
+    strongest_first = np.argsort([-kp.response for kp in keypoints], kind="stable")
+    corners = np.asarray(cv2.KeyPoint.convert(keypoints), np.float32)[strongest_first]
+    # A corner within a window of the border leaves the image (or the LK window) at once.
+    margin = params.lk_window
+    inside = np.all((corners >= margin) & (corners < np.array([width, height]) - margin), axis=1)
+    corners = corners[inside]
+
+    # No corner within ~min_distance of a track, and only the strongest of each small cell.
+    step = params.min_distance
+    cell = (corners // step).astype(np.int64)
+    if len(existing):
+        taken = np.zeros((height // step + 3, width // step + 3), np.uint8)
+        track_cell = np.clip((existing // step).astype(np.int64) + 1, 0, np.array(taken.shape[::-1]) - 1)
+        taken[track_cell[:, 1], track_cell[:, 0]] = 1
+        free = cv2.dilate(taken, np.ones((3, 3), np.uint8))[cell[:, 1] + 1, cell[:, 0] + 1] == 0
+        corners, cell = corners[free], cell[free]
+    _, first = np.unique(cell[:, 1] * (width // step + 1) + cell[:, 0], return_index=True)
+    corners = corners[np.sort(first)]
+
+    # Bucketing: each bucket takes its strongest corners up to the cap, less the tracks it holds.
+    cols = -(-width // params.bucket_width)
+    num_buckets = cols * -(-height // params.bucket_height)
+    cap = max(1, round(params.max_features / num_buckets))
+
+    def bucket_of(points: np.ndarray) -> np.ndarray:
+        row, col = points[:, 1] // params.bucket_height, points[:, 0] // params.bucket_width
+        return np.asarray(row * cols + col, np.int64)
+
+    buckets = bucket_of(corners)
+    by_bucket = np.argsort(buckets, kind="stable")
+    sorted_buckets = buckets[by_bucket]
+    rank = np.arange(len(by_bucket)) - np.searchsorted(sorted_buckets, sorted_buckets)
+    room = cap - np.bincount(bucket_of(existing), minlength=num_buckets)[sorted_buckets]
+    new: np.ndarray = corners[np.sort(by_bucket[rank < room])]
+    return new
+
+
+def track_corners(previous: np.ndarray, current: np.ndarray, tracks: Tracks, params: OdometryParams) -> Tracks:
+    """The tracks found again in ``current``: pyramidal LK forwards, then backwards as a check."""
+    if not tracks.size:
+        return tracks
+    window, levels = (params.lk_window, params.lk_window), params.lk_levels
+    forward, status, _ = cv2.calcOpticalFlowPyrLK(
+        previous, current, tracks.latest, None, winSize=window, maxLevel=levels, criteria=_LK_CRITERIA
+    )
+    backward, status_back, _ = cv2.calcOpticalFlowPyrLK(
+        current, previous, forward, None, winSize=window, maxLevel=levels, criteria=_LK_CRITERIA
+    )
+    height, width = current.shape
+    keep = (
+        (status.ravel() == 1)
+        & (status_back.ravel() == 1)
+        & (np.linalg.norm(backward - tracks.latest, axis=1) < params.fb_threshold)
+        & np.all((forward >= 0) & (forward <= np.array([width - 1, height - 1])), axis=1)
+    )
+    return Tracks(tracks.keyframe[keep], forward[keep])

@@ -1,0 +1,58 @@
+"""Chaining relative motions into poses in the optical frame of camera 0 at frame 0."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._odometer import MonocularOdometry
+from ._scale import ScalePolicy
+from ._types import MotionEstimate
+
+
+class PoseIntegrator:
+    """The pose of the camera at each frame, chained from keyframe to keyframe.
+
+    A pose is a 4×4 ``[R|t]`` mapping points from the camera at that frame into camera 0 at
+    frame 0 (the KITTI ``poses.txt`` convention; x right, y down, z forward); frame 0 is identity.
+    """
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self._keyframe_pose = np.eye(4)
+
+    def update(self, motion: MotionEstimate, scale_m: float) -> np.ndarray:
+        """The pose at ``motion.frame``; ``scale_m``: length of ``motion.direction`` in metres.
+
+        Without a valid motion the camera is taken to stay where the keyframe was.
+        """
+        pose = self._keyframe_pose.copy()
+        if motion.motion_estimate_valid:
+            relative = np.eye(4)
+            relative[:3, :3] = motion.rotation
+            relative[:3, 3] = scale_m * motion.direction
+            pose = pose @ relative
+        if motion.keyframe_changed:
+            self._keyframe_pose = pose
+        return pose
+
+
+class Odometer:
+    """Odometry, scale policy and integration in one call: image in, metric pose out."""
+
+    def __init__(self, odometry: MonocularOdometry, scale: ScalePolicy) -> None:
+        self.odometry = odometry
+        self.scale = scale
+        self._integrator = PoseIntegrator()
+
+    def reset(self) -> None:
+        """Start over: the next image is frame 0, at the origin."""
+        self.odometry.reset()
+        self.scale.reset()
+        self._integrator.reset()
+
+    def process(self, image: np.ndarray) -> tuple[MotionEstimate, np.ndarray]:
+        """The motion estimate of ``image`` and the 4×4 pose of its camera in camera 0's frame."""
+        motion = self.odometry.process(image)
+        return motion, self._integrator.update(motion, self.scale.scale_m(motion))

@@ -1,0 +1,150 @@
+"""The reference monocular odometry: images and a camera matrix in, relative motions out.
+
+It never sees ground truth and knows nothing of the data set: its thresholds are in pixels of
+the images it is given (``OdometryParams``).
+
+Per frame: track the corners alive since the previous frame (pyramidal LK with a
+forward-backward check). If the tracks barely moved since the keyframe, skip the frame: that
+parallax cannot tell translation from noise. Otherwise estimate the essential matrix between
+keyframe and frame, recover the pose, keep the inlier tracks, make the frame the keyframe and
+top its corners up where buckets emptied. Tracks thus live across keyframes; corners are only
+added at keyframes, where a new corner's keyframe position is the position it was found at.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+
+from ..types import CameraIntrinsics
+from ._features import Tracks, detect_corners, track_corners
+from ._motion import estimate_motion, normalize
+from ._types import MotionEstimate, OdometryError, OdometryParams
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """The H×W uint8 gray image of an H×W gray or H×W×3 BGR uint8 image."""
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8:
+        kind = image.dtype if isinstance(image, np.ndarray) else type(image).__name__
+        raise OdometryError(f"the odometry takes uint8 images, not {kind}: convert the image to 8 bits")
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.ndim != 2 or min(image.shape) < 1:
+        raise OdometryError(f"the odometry takes H×W gray or H×W×3 BGR images, not shape {image.shape}")
+    return np.ascontiguousarray(image)
+
+
+def camera_matrix_of(camera: CameraIntrinsics | np.ndarray) -> np.ndarray:
+    """A checked 3×3 pinhole matrix ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]``."""
+    matrix = camera.matrix if isinstance(camera, CameraIntrinsics) else np.asarray(camera, np.float64)
+    if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
+        raise OdometryError(f"the camera matrix must be a finite 3×3 matrix, not shape {matrix.shape}")
+    if matrix[0, 0] <= 0 or matrix[1, 1] <= 0 or matrix[0, 1] != 0 or not np.array_equal(matrix[2], [0, 0, 1]):
+        raise OdometryError("the camera matrix must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")
+    return matrix
+
+
+class MonocularOdometry:
+    """Frame-by-frame monocular visual odometry: relative motions up to scale, with diagnostics.
+
+    ``camera``: intrinsics (or the 3×3 matrix K) of the undistorted images it will be given.
+    """
+
+    def __init__(self, camera: CameraIntrinsics | np.ndarray, params: OdometryParams | None = None) -> None:
+        self.camera_matrix = camera_matrix_of(camera)
+        self.params = params or OdometryParams()
+        self._focal = float(np.sqrt(self.camera_matrix[0, 0] * self.camera_matrix[1, 1]))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every frame: the next one is frame 0."""
+        self._frame = -1
+        self._keyframe = -1
+        self._previous: np.ndarray | None = None
+        self._tracks = Tracks.empty()
+        self._detected = 0
+
+    def process(self, image: np.ndarray) -> MotionEstimate:
+        """Motion of this image's camera since the keyframe (H×W gray or H×W×3 BGR uint8)."""
+        start = time.perf_counter()
+        gray = to_gray(image)
+        if self._previous is not None and gray.shape != self._previous.shape:
+            raise OdometryError(
+                f"the image size changed from {self._previous.shape[::-1]} to {gray.shape[::-1]}: "
+                "reset the odometry between sources"
+            )
+        self._frame += 1
+        previous, self._previous = self._previous, gray
+
+        if previous is None or not self._tracks.size:
+            # Nothing to follow (first frame, or no corners since the VO got lost): start here.
+            started = self._start_keyframe(gray)
+            return self._no_motion(start, 0, 0, keyframe_changed=started, got_lost=not started)
+        tracks = track_corners(previous, gray, self._tracks, self.params)
+        if tracks.size < self.params.min_tracks:
+            return self._no_motion(start, tracks.size, 0, self._start_keyframe(gray), got_lost=True)
+        self._tracks = tracks
+        parallax = float(np.median(np.linalg.norm(tracks.latest - tracks.keyframe, axis=1)))
+        if parallax < self.params.motion_threshold:
+            return self._no_motion(start, tracks.size, 0, keyframe_changed=False, got_lost=False)
+        motion = estimate_motion(
+            normalize(tracks.keyframe, self.camera_matrix),
+            normalize(tracks.latest, self.camera_matrix),
+            self._focal,
+            self.params,
+        )
+        inliers = 0 if motion is None else int(np.count_nonzero(motion.inliers))
+        if motion is None or inliers < self.params.min_inliers:
+            return self._no_motion(start, tracks.size, inliers, self._start_keyframe(gray), got_lost=True)
+
+        keyframe, self._keyframe = self._keyframe, self._frame
+        kept = tracks.select(motion.inliers)
+        self._tracks = Tracks(kept.latest, kept.latest)
+        if self._tracks.size < self.params.redetect_ratio * self._detected:
+            self._add_corners(gray)
+        return MotionEstimate(
+            frame=self._frame,
+            keyframe=keyframe,
+            rotation=motion.rotation,
+            direction=motion.direction,
+            points=motion.points,
+            num_matches=tracks.size,
+            num_inliers=inliers,
+            runtime_ms=(time.perf_counter() - start) * 1e3,
+            keyframe_changed=True,
+            motion_estimate_valid=True,
+            got_lost=False,
+        )
+
+    def _no_motion(self, start: float, matches: int, inliers: int, keyframe_changed: bool, got_lost: bool) -> MotionEstimate:
+        """The estimate of a frame without motion (skipped, lost, or the first)."""
+        return MotionEstimate(
+            frame=self._frame,
+            keyframe=self._keyframe,
+            rotation=np.eye(3),
+            direction=np.zeros(3),
+            points=np.empty((0, 3)),
+            num_matches=matches,
+            num_inliers=inliers,
+            runtime_ms=(time.perf_counter() - start) * 1e3,
+            keyframe_changed=keyframe_changed,
+            motion_estimate_valid=False,
+            got_lost=got_lost,
+        )
+
+    def _start_keyframe(self, gray: np.ndarray) -> bool:
+        """Make this frame the keyframe with fresh corners; False if it has too few to track."""
+        self._tracks = Tracks.empty()
+        self._add_corners(gray)
+        if self._tracks.size < self.params.min_tracks:
+            self._tracks = Tracks.empty()
+            return False
+        self._keyframe = self._frame
+        return True
+
+    def _add_corners(self, gray: np.ndarray) -> None:
+        corners = detect_corners(gray, self._tracks.latest, self.params)
+        self._tracks = Tracks(np.vstack([self._tracks.keyframe, corners]), np.vstack([self._tracks.latest, corners]))
+        self._detected = self._tracks.size

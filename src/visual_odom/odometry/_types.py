@@ -1,0 +1,92 @@
+"""Value types of the odometry: its parameters, its per-frame estimate, its error."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import numpy as np
+
+from ..errors import VisualOdomError
+
+
+class OdometryError(VisualOdomError):
+    """The odometry was given an image or a parameter it cannot use."""
+
+
+@dataclass(frozen=True)
+class OdometryParams:
+    """Tuning of the reference odometry; pixel values refer to the input image.
+
+    Nothing here depends on a data set: thresholds are in pixels of the image the VO is given.
+    """
+
+    max_features: int = 500
+    """Number of tracks to keep alive; bucketing spreads them over the image."""
+    bucket_width: int = 64
+    bucket_height: int = 64
+    """Grid cell of the bucketing; each cell holds at most ``max_features / cells`` features."""
+    fast_threshold: int = 20
+    """FAST intensity threshold of a corner; cells keep their strongest corners only."""
+    min_distance: int = 8
+    """New corners keep this far (pixels) from each other and from the tracks alive."""
+    redetect_ratio: float = 0.8
+    """Re-detect at a keyframe once fewer than this share of the tracks of the last detection
+    survive (relative, as a weakly textured image never fills every bucket)."""
+    lk_window: int = 11
+    lk_levels: int = 3
+    """Lucas-Kanade window side (pixels) and pyramid levels above the full image."""
+    fb_threshold: float = 0.5
+    """Forward-backward check: a track survives when tracking it back lands this close (px)."""
+    ransac_iters: int = 1000
+    ransac_prob: float = 0.999
+    inlier_threshold: float = 0.3
+    """Essential-matrix RANSAC: iterations, confidence and inlier distance (pixels, ~3σ of
+    forward-backward-checked LK tracks)."""
+    motion_threshold: float = 2.0
+    """Keyframe policy: integrate a frame only when the median track moved this far (pixels)."""
+    min_tracks: int = 30
+    min_inliers: int = 20
+    """Fewer tracks, or fewer essential-matrix inliers, than this: the VO got lost."""
+
+    def __post_init__(self) -> None:
+        for field in fields(self):
+            value = getattr(self, field.name)
+            if value <= 0:
+                raise OdometryError(f"OdometryParams.{field.name} must be positive, not {value}")
+        if self.redetect_ratio > 1.0 or self.ransac_prob >= 1.0:
+            raise OdometryError("OdometryParams.redetect_ratio must be <= 1 and ransac_prob < 1")
+        if self.lk_window % 2 == 0:
+            raise OdometryError(f"OdometryParams.lk_window must be odd, not {self.lk_window}")
+
+
+class MotionEstimate(NamedTuple):
+    """What one frame told the odometry: the relative motion since the keyframe, and why.
+
+    Frames are counted from 0 by the odometry (``reset`` restarts the count). Motion is up to
+    scale: ``direction`` has unit length, a scale policy gives its length in metres.
+    """
+
+    frame: int
+    """Index of this frame."""
+    keyframe: int
+    """Index of the keyframe the motion is relative to."""
+    rotation: np.ndarray
+    """3×3 orientation of this camera in the keyframe's optical frame (maps points from this
+    camera into the keyframe camera); identity when the estimate is not valid."""
+    direction: np.ndarray
+    """Unit position of this camera in the keyframe's optical frame; zeros when not valid."""
+    points: np.ndarray
+    """N×3 inlier points triangulated in the keyframe's optical frame, in units of the
+    keyframe-to-frame baseline (for the ground-plane scale); empty when not valid."""
+    num_matches: int
+    """Tracks that survived Lucas-Kanade and the forward-backward check."""
+    num_inliers: int
+    """Tracks consistent with the essential matrix (0 when none was estimated)."""
+    runtime_ms: float
+    keyframe_changed: bool
+    """This frame is the keyframe of the next frames (always so when the estimate is valid)."""
+    motion_estimate_valid: bool
+    """``rotation``/``direction`` hold a motion; when False the camera is taken not to move."""
+    got_lost: bool
+    """Tracking failed: the motion since the keyframe is unknown, the VO restarts from here."""
