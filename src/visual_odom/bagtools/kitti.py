@@ -49,6 +49,7 @@ from .. import topics
 from ..calibration import read_kitti_projection
 from ..errors import BagError, CalibrationError, KittiError
 from ..images import TYPESTORE, encode_image
+from ..trajectory_files import quat_xyzw_from_rotation
 from ..types import ns_to_stamp
 from .reader import bag_qos
 
@@ -93,20 +94,6 @@ def read_kitti_times(path: str | Path) -> np.ndarray:
     return _read_table(Path(path), 1)[:, 0]
 
 
-def _quaternion_xyzw(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """A rotation matrix as a unit quaternion with w >= 0.
-
-    KITTI's matrices are printed to 7 digits, so not exactly orthonormal; ``cv2.Rodrigues``
-    projects onto the nearest rotation (SVD) before converting.
-    """
-    rvec = cv2.Rodrigues(np.ascontiguousarray(rotation, dtype=np.float64))[0].reshape(3)
-    angle = float(np.linalg.norm(rvec))
-    if angle == 0.0:
-        return (0.0, 0.0, 0.0, 1.0)
-    x, y, z = rvec / angle * np.sin(angle / 2.0)
-    return (float(x), float(y), float(z), float(np.cos(angle / 2.0)))
-
-
 def _header(stamp_ns: int, frame_id: str) -> Msg:
     sec, nanosec = ns_to_stamp(stamp_ns)
     return _Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
@@ -131,7 +118,7 @@ def _camera_info(p0: np.ndarray, width: int, height: int, stamp_ns: int) -> byte
 
 def _pose(pose: np.ndarray, stamp_ns: int) -> bytes:
     x, y, z = (float(v) for v in pose[:, 3])
-    qx, qy, qz, qw = _quaternion_xyzw(pose[:, :3])
+    qx, qy, qz, qw = quat_xyzw_from_rotation(pose[:, :3])
     msg = _PoseStamped(
         header=_header(stamp_ns, topics.WORLD_FRAME_ID),
         pose=_Pose(position=_Point(x=x, y=y, z=z), orientation=_Quaternion(x=qx, y=qy, z=qz, w=qw)),

@@ -7,6 +7,7 @@ import threading
 import time
 from pathlib import Path
 
+from ..trajectory_files import write_tum
 from ..types import StampedPosition
 
 
@@ -83,10 +84,3 @@ class Recorder:
         write_tum(out_dir / "groundtruth.tum", truth)
         (out_dir / "run.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
 
-
-def write_tum(path: Path, positions: list[StampedPosition]) -> None:  # TODO(dedupe): trajectory_files
-    path.write_text("".join(
-        f"{p.stamp_ns / 1e9:.9f} {p.xyz[0]:.9f} {p.xyz[1]:.9f} {p.xyz[2]:.9f} "
-        f"{p.quat_xyzw[0]:.9f} {p.quat_xyzw[1]:.9f} {p.quat_xyzw[2]:.9f} {p.quat_xyzw[3]:.9f}\n"
-        for p in positions
-    ))
