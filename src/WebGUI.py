@@ -48,3 +48,10 @@ def showImage(image: "_np.ndarray") -> None:
 def showEstimatedPoint(point: "_Sequence[float]") -> None:
     """Publish your estimate [x, y, z] for the frame getImage() last returned."""
     _hal.client().show_estimated_point(point)
+
+
+def showEstimatedPose(pose: "_np.ndarray") -> None:
+    """Publish your estimate as a 4×4 (or 3×4) [R|t] for the frame getImage() last returned:
+    the camera's pose in camera 0's frame. Its position counts as showEstimatedPoint; its
+    orientation lets the evaluation report rotation errors too (an addition to the exercise API)."""
+    _hal.client().show_estimated_pose(pose)

@@ -48,7 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("out_bag", type=Path)
     p.add_argument("--frames", type=int, help="convert only the first N frames")
 
-    p = sub.add_parser("run", help="run a student file (HAL or ROS 2-direct) against a bag, video or live topics")
+    p = sub.add_parser(
+        "run",
+        help="run a student file (HAL or ROS 2-direct) against a bag, video or live topics",
+        epilog="Arguments after -- go to the student's file, e.g. -- --scale ground",
+    )
     p.add_argument("file", type=Path)
     _add_source_options(p, required=True)
     p.add_argument("--lockstep", action="store_true", help="hand each frame once; wait for its estimate")
@@ -59,6 +63,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("serve", help="runtime and viewer with no student code (for nodes started elsewhere)")
     _add_source_options(p, required=True)
     _add_viewer_options(p)
+
+    p = sub.add_parser("eval", help="run a solution (default: the reference) in lockstep on a bag and score it")
+    p.add_argument("bag", type=Path)
+    p.add_argument("--solution", type=Path, help="HAL or ROS 2-direct file (default: exercises/visual_odom/reference.py)")
+    p.add_argument("--scale", choices=["gt", "ground", "unit"], default="gt", help="passed to the solution as --scale")
+    p.add_argument("--calib", type=Path)
+    p.add_argument("--frames", type=int, help="only the first N frames")
+    p.add_argument("--json", type=Path, dest="json_out", help="write the metrics here")
+    p.add_argument("--out", type=Path, help="write trajectories (TUM, KITTI) and report.png here")
+
+    p = sub.add_parser(
+        "odometer",
+        help="the reference odometry as a ROS 2 node (like viso2_ros mono_odometer)",
+        add_help=False,
+    )
+    p.add_argument("node_args", nargs=argparse.REMAINDER, help="see visual-odom odometer --help")
 
     p = sub.add_parser("demo", help="the bundled KITTI fixture through the exercise (make demo)")
     p.add_argument("--gui", action="store_true", help="also serve the web viewer")
@@ -71,7 +91,7 @@ def _source_options(args: argparse.Namespace) -> commands.SourceOptions:
     )
 
 
-def dispatch(args: argparse.Namespace) -> int:
+def dispatch(args: argparse.Namespace, student_args: tuple[str, ...] = ()) -> int:
     if args.command == "info":
         return commands.info(args.bag)
     if args.command == "play":
@@ -80,11 +100,25 @@ def dispatch(args: argparse.Namespace) -> int:
         return commands.kitti2bag(args.seq_dir, args.out_bag, frames=args.frames)
     if args.command == "run":
         return commands.run(
-            args.file, _source_options(args), lockstep=args.lockstep, out=args.out,
+            args.file, _source_options(args), student_args=student_args, lockstep=args.lockstep, out=args.out,
             gui=not args.no_gui, host=args.host, port=args.port,
         )
     if args.command == "serve":
         return commands.run(None, _source_options(args), gui=True, host=args.host, port=args.port)
+    if args.command == "eval":
+        return commands.evaluate(
+            args.bag,
+            solution=args.solution or commands.REFERENCE,
+            scale=args.scale,
+            calib=args.calib,
+            frames=args.frames,
+            json_out=args.json_out,
+            out=args.out,
+        )
+    if args.command == "odometer":
+        from .odometer_node import main as odometer_main
+
+        return odometer_main(args.node_args)
     if args.command == "demo":
         return commands.demo(gui=args.gui)
     raise AssertionError(args.command)
@@ -95,11 +129,17 @@ def _terminate(signum: int, frame: object) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``visual-odom ...``; with ``run``, what follows ``--`` goes to the student's file."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    student_args: tuple[str, ...] = ()
+    if "--" in argv:
+        split = argv.index("--")
+        argv, student_args = argv[:split], tuple(argv[split + 1 :])
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[visual-odom] %(message)s", stream=sys.stderr)
     signal.signal(signal.SIGTERM, _terminate)
     try:
-        return dispatch(args)
+        return dispatch(args, student_args)
     except VisualOdomError as err:
         print(f"visual-odom: error: {err}", file=sys.stderr)
         return 1

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
+import time
 from pathlib import Path
 from typing import NamedTuple
 
+from . import evaluation, topics
 from .bagtools import format_info, kitti_to_bag
 from .calibration import load_calibration
 from .errors import VisualOdomError
@@ -56,6 +59,7 @@ def run(
     student_file: Path | None,
     options: SourceOptions,
     *,
+    student_args: tuple[str, ...] = (),
     lockstep: bool = False,
     out: Path | None = None,
     gui: bool = True,
@@ -77,6 +81,7 @@ def run(
         loop=options.loop,
         lockstep=lockstep,
         student_path=student_path,
+        student_args=student_args,
     )
     viewer = None
     try:
@@ -123,6 +128,53 @@ def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO_DIR = REPO / "build" / "demo"
+REFERENCE = REPO / "exercises" / "visual_odom" / "reference.py"
+
+
+def evaluate(
+    bag: Path,
+    *,
+    solution: Path = REFERENCE,
+    scale: str = "gt",
+    calib: Path | None = None,
+    frames: int | None = None,
+    json_out: Path | None = None,
+    out: Path | None = None,
+) -> int:
+    """Run a solution in lockstep on a bag, headless, and score its trajectory."""
+    student_path = check_student_file(solution)
+    intrinsics = load_calibration(calib) if calib is not None else None
+    source = open_source(bag=bag, max_frames=frames)
+    if not source.has_ground_truth:
+        raise VisualOdomError(f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)")
+    runtime = Runtime(source, calib=intrinsics, lockstep=True, student_path=student_path, student_args=("--scale", scale))
+    started = time.monotonic()
+    try:
+        code = _serve_until_done(runtime, keep_serving=False)
+    finally:
+        wall_s = time.monotonic() - started
+        runtime.close()
+    if code != 0:
+        return code
+    estimated, truth, with_orientation = runtime.recorder.paired()
+    values = evaluation.score(
+        estimated,
+        truth,
+        with_orientation=with_orientation,
+        frames_total=runtime.recorder.frames_published,
+        time_per_frame_ms=runtime.recorder.time_per_frame_ms(),
+        wall_s=wall_s,
+    )
+    print(f"{solution.name} --scale {scale} on {bag}:")
+    print(evaluation.format_table(values))
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(values, indent=2) + "\n")
+    if out is not None:
+        evaluation.write_report(out, estimated, truth)
+    if runtime.student_status().state == "crashed":
+        return 1
+    return 0
 
 
 def demo(gui: bool = False) -> int:

@@ -30,3 +30,11 @@ class StudentCodeError(VisualOdomError):
 
 class KittiError(VisualOdomError):
     """A KITTI odometry folder is incomplete or malformed."""
+
+
+class OdometryError(VisualOdomError):
+    """The odometry was given an image or a parameter it cannot use."""
+
+
+class TrajectoryFileError(VisualOdomError):
+    """A trajectory file cannot be read or written."""

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 import rclpy
 import rclpy.utilities
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float32
@@ -26,6 +26,7 @@ from . import topics
 from .calibration import intrinsics_from_camera_info
 from .dds import configure_middleware
 from .images import decode_image, encode_image
+from .trajectory_files import quat_xyzw_from_rotation
 from .types import ns_to_stamp, stamp_to_ns
 
 _GT_KEPT = 2000
@@ -72,8 +73,12 @@ class HalClient:
         node.create_subscription(topics.GT_POSE.msg_type, topics.GT_POSE.name, self._on_pose, topics.GT_POSE.qos)
         node.create_subscription(topics.CAMERA_INFO.msg_type, topics.CAMERA_INFO.name, self._on_camera_info, topics.CAMERA_INFO.qos)
         self._point_pub = node.create_publisher(topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, topics.ESTIMATED_POINT.qos)
+        self._pose_pub = node.create_publisher(topics.ESTIMATED_POSE.msg_type, topics.ESTIMATED_POSE.name, topics.ESTIMATED_POSE.qos)
         self._debug_pub = node.create_publisher(topics.IMAGE_DEBUG.msg_type, topics.IMAGE_DEBUG.name, topics.IMAGE_DEBUG.qos)
         self._rate_pub = node.create_publisher(topics.LOOP_RATE.msg_type, topics.LOOP_RATE.name, topics.LOOP_RATE.qos)
+        self._processing_pub = node.create_publisher(topics.PROCESSING_TIME.msg_type, topics.PROCESSING_TIME.name, topics.PROCESSING_TIME.qos)
+        self._returned_at: float | None = None
+        """``time.perf_counter()`` when getImage() returned a new frame; cleared by its estimate."""
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(node)
         threading.Thread(target=self._spin, name="webgui-hal", daemon=True).start()
@@ -120,6 +125,8 @@ class HalClient:
             return None
         stamp_ns, image = decode_image(raw)
         with self._lock:
+            if index != self._returned_index:
+                self._returned_at = time.perf_counter()
             self._returned_index, self._returned_stamp_ns = index, stamp_ns
         return image
 
@@ -155,11 +162,27 @@ class HalClient:
     def show_estimated_point(self, point: Sequence[float]) -> None:
         x, y, z = as_point(point)
         msg = PointStamped()
-        sec, nanosec = ns_to_stamp(self._stamp_ns())
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        msg.header.frame_id = topics.WORLD_FRAME_ID
+        self._stamp(msg.header)
         msg.point.x, msg.point.y, msg.point.z = x, y, z
         self._point_pub.publish(msg)
+        if self._returned_at is not None:  # the first estimate of this frame
+            self._processing_pub.publish(Float32(data=(time.perf_counter() - self._returned_at) * 1e3))
+            self._returned_at = None
+
+    def show_estimated_pose(self, pose: object) -> None:
+        """Orientation first, on its own topic; then the point that pairs and paces the frame."""
+        matrix = as_pose(pose)
+        msg = PoseStamped()
+        self._stamp(msg.header)
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in matrix[:3, 3])
+        o = msg.pose.orientation
+        o.x, o.y, o.z, o.w = quat_xyzw_from_rotation(matrix[:3, :3])
+        self._pose_pub.publish(msg)
+        self.show_estimated_point(matrix[:3, 3])
+
+    def _stamp(self, header: object) -> None:
+        header.stamp.sec, header.stamp.nanosec = ns_to_stamp(self._stamp_ns())  # type: ignore[attr-defined]
+        header.frame_id = topics.WORLD_FRAME_ID  # type: ignore[attr-defined]
 
     def _stamp_ns(self) -> int:
         """The stamp of the frame getImage() last returned (now, before the first)."""
@@ -186,6 +209,19 @@ def as_display_image(image: object) -> np.ndarray:
     else:
         raise TypeError(f"showImage takes uint8 or float images in [0, 1], got dtype {image.dtype}")
     return converted[:, :, 0] if converted.ndim == 3 and converted.shape[2] == 1 else converted
+
+
+def as_pose(pose: object) -> np.ndarray:
+    """A 4×4 or 3×4 [R|t] of finite numbers with a rotation R, or a clear ValueError."""
+    matrix = np.asarray(pose, dtype=np.float64)
+    if matrix.shape not in ((4, 4), (3, 4)):
+        raise ValueError(f"showEstimatedPose takes a 4×4 or 3×4 [R|t] matrix, got shape {matrix.shape}")
+    if not np.all(np.isfinite(matrix)):
+        raise ValueError("showEstimatedPose got a non-finite value; check your pose integration")
+    rotation = matrix[:3, :3]
+    if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3) or np.linalg.det(rotation) <= 0:
+        raise ValueError("showEstimatedPose: the left 3×3 block is not a rotation matrix")
+    return matrix
 
 
 def as_point(point: object) -> tuple[float, float, float]:

@@ -63,9 +63,13 @@ CAMERA_INFO = Topic("/visual_odom/camera_info", CameraInfo, LATCHED_1)
 
 # Output of the student, for the viewer and the recorder.
 ESTIMATED_POINT = Topic("/webgui/estimated_point", PointStamped, RELIABLE_10)
+ESTIMATED_POSE = Topic("/webgui/estimated_pose", PoseStamped, RELIABLE_10)
+"""Optional: the estimate's orientation too (``WebGUI.showEstimatedPose``), for rotation errors."""
 IMAGE_DEBUG = Topic("/webgui/image_debug", Image, RELIABLE_10)
 LOOP_RATE = Topic("/webgui/loop_rate", Float32, RELIABLE_10)
 """The student's loop rate in Hz, as ``Frequency.tick`` measures it."""
+PROCESSING_TIME = Topic("/webgui/processing_ms", Float32, RELIABLE_10)
+"""Per estimate: ms from ``getImage()`` returning the frame to its estimate, as the HAL measures it."""
 
 WORLD_FRAME_ID = "world"
 """frame_id of ground truth and estimates: camera 0's optical frame at frame 0."""

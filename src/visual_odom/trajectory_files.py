@@ -15,12 +15,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .errors import VisualOdomError
+from .errors import TrajectoryFileError
 from .types import StampedPosition
-
-
-class TrajectoryFileError(VisualOdomError):
-    """A trajectory file cannot be read or written."""
 
 
 def rotation_from_quat_xyzw(quat_xyzw: Sequence[float]) -> np.ndarray:

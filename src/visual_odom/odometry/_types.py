@@ -7,11 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import VisualOdomError
-
-
-class OdometryError(VisualOdomError):
-    """The odometry was given an image or a parameter it cannot use."""
+from ..errors import OdometryError
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,10 @@ class Recorder:
         self.last_frame_stamp: int | None = None
         self.published_at: dict[int, float] = {}
         """``time.monotonic()`` at which each frame went out, by stamp (for latency figures)."""
+        self.orientations: dict[int, tuple[float, float, float, float]] = {}
+        """Quaternions (x, y, z, w) of estimates whose solution also published a pose."""
+        self.processing_ms: list[float] = []
+        """What the HAL measured per estimate (getImage() to showEstimatedPoint), ms."""
         self.estimated_at: dict[int, float] = {}
         """``time.monotonic()`` at which the first estimate of each stamp came in."""
         self.frames_published = 0
@@ -50,10 +54,42 @@ class Recorder:
             self.last_frame_stamp = None
             self.published_at.clear()
             self.estimated_at.clear()
+            self.orientations.clear()
+            self.processing_ms.clear()
             self.frames_published = 0
             self.estimates.clear()
             self.ground_truth.clear()
             self._started = time.monotonic()
+
+    def add_processing_time(self, ms: float) -> None:
+        with self._lock:
+            self.processing_ms.append(ms)
+
+    def add_orientation(self, pose: StampedPosition) -> None:
+        with self._lock:
+            self.orientations[pose.stamp_ns] = pose.quat_xyzw
+
+    def _estimate(self, stamp_ns: int) -> StampedPosition:
+        """The estimate of a stamp, with its orientation where the solution published one."""
+        estimate = self.estimates[stamp_ns]
+        quat = self.orientations.get(stamp_ns)
+        return estimate if quat is None else estimate._replace(quat_xyzw=quat)
+
+    def paired(self) -> tuple[list[StampedPosition], list[StampedPosition], bool]:
+        """Estimates and the ground truth of the same frames, in stamp order, and whether every
+        one of those estimates came with an orientation."""
+        with self._lock:
+            stamps = sorted(s for s in self.estimates if s in self.ground_truth)
+            with_orientation = bool(stamps) and all(s in self.orientations for s in stamps)
+            return [self._estimate(s) for s in stamps], [self.ground_truth[s] for s in stamps], with_orientation
+
+    def time_per_frame_ms(self) -> list[float]:
+        """The solution's time per frame: as the HAL measured it, or, for a node without the
+        HAL, from the frame going out to its estimate coming in (bus included)."""
+        with self._lock:
+            if self.processing_ms:
+                return list(self.processing_ms)
+        return self.turnaround_ms()
 
     def turnaround_ms(self) -> list[float]:
         """Per frame with an estimate: from the frame going out to its estimate coming in."""
@@ -78,7 +114,7 @@ class Recorder:
         """``estimated.tum``, ``groundtruth.tum`` (the frames that have an estimate) and ``run.json``."""
         out_dir.mkdir(parents=True, exist_ok=True)
         with self._lock:
-            estimates = [self.estimates[s] for s in sorted(self.estimates)]
+            estimates = [self._estimate(s) for s in sorted(self.estimates)]
             truth = [self.ground_truth[s] for s in sorted(self.ground_truth) if s in self.estimates]
         write_tum(out_dir / "estimated.tum", estimates)
         write_tum(out_dir / "groundtruth.tum", truth)

@@ -24,6 +24,7 @@ from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..dds import configure_middleware
 from ..images import encode_image
 from ..sources import FrameSource, SourceItem, open_source
+from ..sources.bag import pose_to_position
 from ..types import CameraIntrinsics, Frame, StampedPosition, ns_to_stamp, stamp_to_ns
 from .controls import SourceStatus, StudentStatus
 from .playback import Playback
@@ -99,6 +100,11 @@ class Runtime:
         self._image_pub = self.node.create_publisher(topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, topics.IMAGE_RAW.qos)
         self._camera_info_pub = self.node.create_publisher(topics.CAMERA_INFO.msg_type, topics.CAMERA_INFO.name, topics.CAMERA_INFO.qos)
         self.node.create_subscription(topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, self._on_estimate, topics.ESTIMATED_POINT.qos)
+        self.node.create_subscription(topics.ESTIMATED_POSE.msg_type, topics.ESTIMATED_POSE.name, self._on_estimated_pose, topics.ESTIMATED_POSE.qos)
+        self.node.create_subscription(
+            topics.PROCESSING_TIME.msg_type, topics.PROCESSING_TIME.name,
+            lambda msg: self.recorder.add_processing_time(msg.data), topics.PROCESSING_TIME.qos,
+        )
         if source is None:
             source = open_source(live=True, node=self.node)
         self._add_source(source)
@@ -190,6 +196,9 @@ class Runtime:
         self.recorder.add_estimate(StampedPosition(stamp_ns, (p.x, p.y, p.z)))
         with self._estimate_arrived:
             self._estimate_arrived.notify_all()
+
+    def _on_estimated_pose(self, msg: object) -> None:
+        self.recorder.add_orientation(pose_to_position(msg))
 
     def _wait_for_estimate(self, frame: Frame) -> None:
         """Lockstep: hold the next frame until the student estimated this one (or timeout)."""

@@ -1,0 +1,65 @@
+"""Reference solution (HAL): the project's monocular odometry, with a swappable scale policy.
+
+    visual-odom run exercises/visual_odom/reference.py --bag BAG [-- --scale gt|ground|unit]
+    visual-odom eval BAG                       # runs this file in lockstep and prints metrics
+
+--scale gt      per-frame scale from the ground truth (the classroom standard; default)
+--scale ground  metric scale from the road plane and the camera height (nothing of the truth)
+--scale unit    every motion has length 1 (the exercise text's baseline)
+Without ground truth (video), gt falls back to unit.
+"""
+
+import argparse
+
+import cv2
+
+import Frequency
+import WebGUI
+from visual_odom.odometry import (
+    GroundPlaneParams,
+    GroundPlaneScale,
+    GroundTruthScale,
+    MonocularOdometry,
+    Odometer,
+    UnitScale,
+)
+
+parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+parser.add_argument("--scale", choices=["gt", "ground", "unit"], default="gt")
+parser.add_argument("--camera-height", type=float, default=1.65, help="metres above the road (KITTI: 1.65)")
+parser.add_argument("--camera-pitch", type=float, default=0.0, help="downward tilt, radians")
+args = parser.parse_args()
+
+true_positions = {}  # odometry frame -> ground-truth xyz, as it arrives with each frame
+policies = {
+    "gt": lambda: GroundTruthScale(true_positions),
+    "ground": lambda: GroundPlaneScale(GroundPlaneParams(args.camera_height, args.camera_pitch)),
+    "unit": UnitScale,
+}
+odometer = None
+frame, last, lost = 0, -1, False
+
+while True:
+    image = WebGUI.getImage()
+    if image is not None and WebGUI.getFrameIndex() != last:
+        last = WebGUI.getFrameIndex()
+        truth = WebGUI.getGT()
+        if odometer is None:
+            scale = args.scale
+            if scale == "gt" and truth is None:
+                print("no ground truth with this input: using --scale unit")
+                scale = "unit"
+            odometer = Odometer(MonocularOdometry(WebGUI.getCameraMatrix()), policies[scale]())
+        if truth is not None:
+            true_positions[frame] = truth
+        motion, pose = odometer.process(image)
+        frame += 1
+        if motion.got_lost and not lost:
+            print(f"lost track at frame {last} ({motion.num_matches} tracks, {motion.num_inliers} inliers); restarting there")
+        lost = motion.got_lost
+        WebGUI.showEstimatedPose(pose)
+        debug = image.copy()
+        text = f"frame {last}  tracks {motion.num_matches}  inliers {motion.num_inliers}  {motion.runtime_ms:.1f} ms"
+        cv2.putText(debug, text, (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 255) if lost else (0, 255, 0), 2)
+        WebGUI.showImage(debug)
+    Frequency.tick()
