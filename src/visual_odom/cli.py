@@ -80,8 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("node_args", nargs=argparse.REMAINDER, help="see visual-odom odometer --help")
 
-    p = sub.add_parser("demo", help="the bundled KITTI fixture through the exercise (make demo)")
-    p.add_argument("--gui", action="store_true", help="also serve the web viewer")
+    p = sub.add_parser("demo", help="the reference solution on the bundled KITTI frames, in the viewer (make demo)")
+    p.add_argument("--no-gui", action="store_true", help="headless: score it in lockstep instead")
+    _add_viewer_options(p)
     return parser
 
 
@@ -120,7 +121,7 @@ def dispatch(args: argparse.Namespace, student_args: tuple[str, ...] = ()) -> in
 
         return odometer_main(args.node_args)
     if args.command == "demo":
-        return commands.demo(gui=args.gui)
+        return commands.demo(gui=not args.no_gui, host=args.host, port=args.port)
     raise AssertionError(args.command)
 
 

@@ -111,15 +111,16 @@ def run(
 
 
 def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
-    """Until the input ends (and, serving a viewer, until Ctrl-C). 130 when interrupted."""
+    """Until the input ends (serving a viewer: then until Ctrl-C). 130 when interrupted."""
     try:
         runtime.start()
-        if keep_serving:
-            threading.Event().wait()
         while not runtime.playback.finished.wait(timeout=0.5):
             pass
         runtime.wait_for_estimate_of_last_frame(END_OF_INPUT_GRACE_S)
         log.info("end of input: %s", runtime.source_status().name)
+        if keep_serving:
+            log.info("the viewer keeps serving (restart the source there); Ctrl-C stops")
+            threading.Event().wait()
         return 0
     except KeyboardInterrupt:
         log.info("interrupted; stopping")
@@ -177,10 +178,12 @@ def evaluate(
     return 0
 
 
-def demo(gui: bool = False) -> int:
-    """The README's ``make demo``: the bundled KITTI fixture as a bag, and an exercise on it."""
+def demo(gui: bool = True, host: str = "127.0.0.1", port: int = 8080) -> int:
+    """The README's ``make demo``: the reference solution on the bundled KITTI frames, in the
+    viewer (headless: scored in lockstep, as ``eval`` does)."""
     bag = DEMO_DIR / "kitti00_100f"
     if not (bag / "metadata.yaml").is_file():
         kitti_to_bag(REPO / "fixtures" / "kitti00_100f", bag)
-    student = REPO / "exercises" / "visual_odom" / "template.py"
-    return run(student, SourceOptions(bag=bag), lockstep=True, out=DEMO_DIR / "out", gui=gui)
+    if not gui:
+        return evaluate(bag, out=DEMO_DIR / "out", json_out=DEMO_DIR / "out" / "metrics.json")
+    return run(REFERENCE, SourceOptions(bag=bag), out=DEMO_DIR / "out", gui=True, host=host, port=port)
