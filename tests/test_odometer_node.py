@@ -61,12 +61,12 @@ runtimes must not hear them."""
 
 
 def _start_node(*args: str, domain: int | None = None) -> subprocess.Popen[str]:
-    """The odometer's ``main`` in a child process, as ``visual-odom odometer ARGS`` runs it."""
+    """``visual-odom odometer ARGS`` in a child process."""
     env = os.environ.copy()
     if domain is not None:
         env["ROS_DOMAIN_ID"] = str(domain)
     return subprocess.Popen(
-        [sys.executable, "-m", "visual_odom.odometer_node", *args],
+        [sys.executable, "-m", "visual_odom.cli", "odometer", *args],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )
 
@@ -292,11 +292,6 @@ def test_bad_parameters_are_one_line_and_exit_1(args: list[str], message: str) -
     assert message in lines[0]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="cli.py declares the odometer's arguments as a REMAINDER positional, which argparse does "
-    "not give arguments starting with '-' (and cli.main splits off everything after '--')",
-)
 def test_visual_odom_odometer_hands_its_arguments_to_the_node() -> None:
     result = run_cli("odometer", "--camera-height", "-1", timeout=WAIT_S)
     assert result.returncode == 1 and "parameter camera_height must be positive" in result.stderr, result.stderr

@@ -73,12 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, dest="json_out", help="write the metrics here")
     p.add_argument("--out", type=Path, help="write trajectories (TUM, KITTI) and report.png here")
 
-    p = sub.add_parser(
-        "odometer",
-        help="the reference odometry as a ROS 2 node (like viso2_ros mono_odometer)",
-        add_help=False,
+    sub.add_parser(
+        "odometer", help="the reference odometry as a ROS 2 node (like viso2_ros mono_odometer); see its --help"
     )
-    p.add_argument("node_args", nargs=argparse.REMAINDER, help="see visual-odom odometer --help")
 
     p = sub.add_parser("demo", help="the reference solution on the bundled KITTI frames, in the viewer (make demo)")
     p.add_argument("--no-gui", action="store_true", help="headless: score it in lockstep instead")
@@ -116,10 +113,6 @@ def dispatch(args: argparse.Namespace, student_args: tuple[str, ...] = ()) -> in
             json_out=args.json_out,
             out=args.out,
         )
-    if args.command == "odometer":
-        from .odometer_node import main as odometer_main
-
-        return odometer_main(args.node_args)
     if args.command == "demo":
         return commands.demo(gui=not args.no_gui, host=args.host, port=args.port)
     raise AssertionError(args.command)
@@ -132,6 +125,10 @@ def _terminate(signum: int, frame: object) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """``visual-odom ...``; with ``run``, what follows ``--`` goes to the student's file."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["odometer"]:  # the node parses its own flags and --ros-args
+        from .odometer_node import main as odometer_main
+
+        return odometer_main(argv[1:])
     student_args: tuple[str, ...] = ()
     if "--" in argv:
         split = argv.index("--")

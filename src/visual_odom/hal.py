@@ -32,6 +32,7 @@ from .types import ns_to_stamp, stamp_to_ns
 _GT_KEPT = 2000
 _GT_WAIT_S = 0.2
 _CAMERA_INFO_WAIT_S = 5.0
+_POLL_WAIT_S = 0.001
 
 
 class _SharedDefaultContext(Context):
@@ -120,6 +121,10 @@ class HalClient:
     # --- the HAL
     def get_image(self) -> np.ndarray | None:
         with self._lock:
+            # Nothing new yet: wait a moment for it. A loop polling getImage() then leaves the
+            # GIL to the bus thread instead of starving it (Python hands the GIL over only
+            # every 5 ms), which is what delivers the next frame.
+            self._lock.wait_for(lambda: self._received - 1 != self._returned_index, timeout=_POLL_WAIT_S)
             raw, index = self._newest_raw, self._received - 1
         if raw is None:
             return None
