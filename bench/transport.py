@@ -77,7 +77,9 @@ def main() -> None:
         first, last = min(runtime.recorder.published_at.values()), max(runtime.recorder.published_at.values())
         throughput = (summary["frames_with_estimate"] - 1) / (last - first)  # type: ignore[operator]
         print(f"lockstep with a do-nothing student: {summary['frames_with_estimate']}/{args.frames} frames estimated,")
+        turnaround = np.array(runtime.recorder.turnaround_ms())
         print(f"  throughput {throughput:.0f} frames/s (wall {wall:.2f} s including start-up)")
+        print(f"  frame out -> estimate in: median {np.median(turnaround):.2f} ms, p99 {np.percentile(turnaround, 99):.2f} ms")
     sys.stdout.flush()
 
 
