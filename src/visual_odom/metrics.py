@@ -180,6 +180,16 @@ def segment_errors(
     return segments
 
 
+def _mean_per_metre(
+    estimated: np.ndarray, true: np.ndarray, lengths_m: Sequence[float], step_frames: int, error: str
+) -> float:
+    """Mean over all segments of one error field per metre of segment; NaN when none fits."""
+    segments = segment_errors(estimated, true, lengths_m, step_frames)
+    if not segments:
+        return float("nan")
+    return float(np.mean([getattr(s, error) / s.length_m for s in segments]))
+
+
 def rpe_trans_pct(
     estimated: np.ndarray,
     true: np.ndarray,
@@ -187,10 +197,7 @@ def rpe_trans_pct(
     step_frames: int = KITTI_STEP_FRAMES,
 ) -> float:
     """Mean translation drift per segment length, percent; NaN when no segment fits."""
-    segments = segment_errors(estimated, true, lengths_m, step_frames)
-    if not segments:
-        return float("nan")
-    return 100.0 * float(np.mean([s.translation_m / s.length_m for s in segments]))
+    return 100.0 * _mean_per_metre(estimated, true, lengths_m, step_frames, "translation_m")
 
 
 def rpe_rot_deg_per_100m(
@@ -200,7 +207,4 @@ def rpe_rot_deg_per_100m(
     step_frames: int = KITTI_STEP_FRAMES,
 ) -> float:
     """Mean rotation drift per segment length, degrees per 100 m; NaN for positions only."""
-    segments = segment_errors(estimated, true, lengths_m, step_frames)
-    if not segments:
-        return float("nan")
-    return 100.0 * float(np.degrees(np.mean([s.rotation_rad / s.length_m for s in segments])))
+    return 100.0 * float(np.degrees(_mean_per_metre(estimated, true, lengths_m, step_frames, "rotation_rad")))
