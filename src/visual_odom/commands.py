@@ -92,12 +92,12 @@ def run(
             print(f"visual-odom viewer: {viewer.url}", flush=True)
         code = _serve_until_done(runtime, keep_serving=gui)
     finally:
+        if viewer is not None:
+            viewer.close()
+        runtime.close()  # nothing arrives after this: what is written is what is summarised
         if out is not None:
             runtime.recorder.write(out)
         summary = runtime.recorder.summary()
-        if viewer is not None:
-            viewer.close()
-        runtime.close()
         log.info(
             "processed %d frames from %s, %d with an estimate%s",
             summary["frames_published"],

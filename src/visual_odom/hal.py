@@ -19,6 +19,7 @@ import rclpy
 import rclpy.utilities
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float32
 
@@ -33,6 +34,7 @@ _GT_KEPT = 2000
 _GT_WAIT_S = 0.2
 _CAMERA_INFO_WAIT_S = 5.0
 _POLL_WAIT_S = 0.001
+_DELIVERY_WAIT_S = 2.0
 
 
 class _SharedDefaultContext(Context):
@@ -86,7 +88,11 @@ class HalClient:
         atexit.register(self.close)
 
     def close(self) -> None:
-        """Stop spinning before the interpreter tears rclpy down under the spinning thread."""
+        """Deliver what was published, then stop spinning before the interpreter tears rclpy
+        down under the spinning thread. A student file that ends right after its last
+        estimate must not lose it."""
+        for publisher in (self._point_pub, self._pose_pub, self._processing_pub):
+            publisher.wait_for_all_acked(Duration(seconds=_DELIVERY_WAIT_S))
         self._executor.shutdown(timeout_sec=1.0)
         self._node.destroy_node()
         self._context.try_shutdown()

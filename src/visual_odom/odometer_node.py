@@ -58,6 +58,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import rclpy
 import rclpy.utilities
+from rclpy._rclpy_pybind11 import RCLError
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseStamped, Twist
@@ -596,6 +597,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor.spin_once(timeout_sec=SHUTDOWN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        if rclpy.ok():  # not the shutdown racing our wait set: a real failure
+            raise
     except VisualOdomError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         code = 1

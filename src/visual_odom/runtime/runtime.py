@@ -36,7 +36,7 @@ log = logging.getLogger("visual_odom")
 LOCKSTEP_TIMEOUT_S = 10.0
 SUBSCRIBER_WAIT_S = 30.0
 DISCOVERY_SETTLE_S = 1.0
-IN_FLIGHT_S = 0.5
+IN_FLIGHT_S = 1.0
 
 
 def resolve_intrinsics(source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None) -> CameraIntrinsics:
