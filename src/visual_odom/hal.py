@@ -19,6 +19,7 @@ import rclpy
 import rclpy.utilities
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.context import Context
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float32
@@ -91,8 +92,11 @@ class HalClient:
         """Deliver what was published, then stop spinning before the interpreter tears rclpy
         down under the spinning thread. A student file that ends right after its last
         estimate must not lose it."""
-        for publisher in (self._point_pub, self._pose_pub, self._processing_pub):
-            publisher.wait_for_all_acked(Duration(seconds=_DELIVERY_WAIT_S))
+        try:
+            for publisher in (self._point_pub, self._pose_pub, self._processing_pub):
+                publisher.wait_for_all_acked(Duration(seconds=_DELIVERY_WAIT_S))
+        except RCLError:  # a signal (Ctrl-C, SIGTERM) shut the context down: nothing to deliver
+            pass
         self._executor.shutdown(timeout_sec=1.0)
         self._node.destroy_node()
         self._context.try_shutdown()

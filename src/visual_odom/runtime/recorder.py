@@ -27,6 +27,8 @@ class Recorder:
         self.estimated_at: dict[int, float] = {}
         """``time.monotonic()`` at which the first estimate of each stamp came in."""
         self.frames_published = 0
+        self.lockstep_timeouts = 0
+        """Frames that lockstep let go without an estimate (the timeout ran out)."""
         self.estimates: dict[int, StampedPosition] = {}
         self.ground_truth: dict[int, StampedPosition] = {}
         self._started = time.monotonic()
@@ -57,6 +59,7 @@ class Recorder:
             self.orientations.clear()
             self.processing_ms.clear()
             self.frames_published = 0
+            self.lockstep_timeouts = 0
             self.estimates.clear()
             self.ground_truth.clear()
             self._started = time.monotonic()
@@ -107,6 +110,7 @@ class Recorder:
                 "frames_published": self.frames_published,
                 "frames_with_estimate": estimated,
                 "frames_with_ground_truth": len(self.ground_truth),
+                "lockstep_timeouts": self.lockstep_timeouts,
                 "duration_s": round(time.monotonic() - self._started, 3),
             }
 

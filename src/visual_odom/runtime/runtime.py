@@ -15,7 +15,7 @@ from pathlib import Path
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo
 
@@ -85,7 +85,7 @@ class Runtime:
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("visual_odom_runtime", context=self.context)
-        self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.recorder = Recorder()
         self._calib = calib
@@ -96,7 +96,6 @@ class Runtime:
         self._passthrough: dict[str, object] = {}
         self._estimate_arrived = threading.Condition()
         self._intrinsics: CameraIntrinsics | None = None
-        self._lockstep_timeouts = 0
         self._image_pub = self.node.create_publisher(topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, topics.IMAGE_RAW.qos)
         self._camera_info_pub = self.node.create_publisher(topics.CAMERA_INFO.msg_type, topics.CAMERA_INFO.name, topics.CAMERA_INFO.qos)
         self.node.create_subscription(topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, self._on_estimate, topics.ESTIMATED_POINT.qos)
@@ -203,7 +202,7 @@ class Runtime:
     def _wait_for_estimate(self, frame: Frame) -> None:
         """Lockstep: hold the next frame until the student estimated this one (or timeout)."""
         if self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s) == "timeout":
-            self._lockstep_timeouts += 1
+            self.recorder.lockstep_timeouts += 1
             log.warning("lockstep: no estimate for frame %d within %.0f s; going on", frame.index, self._lockstep_timeout_s)
 
     def wait_for_estimate_of_last_frame(self, timeout_s: float) -> None:
