@@ -60,6 +60,6 @@ while True:
         WebGUI.showEstimatedPose(pose)
         debug = image.copy()
         text = f"frame {last}  tracks {motion.num_matches}  inliers {motion.num_inliers}  {motion.runtime_ms:.1f} ms"
-        cv2.putText(debug, text, (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 255) if lost else (0, 255, 0), 2)
+        cv2.putText(debug, text, (10, 45), cv2.FONT_HERSHEY_SIMPLEX, 1.4, (0, 0, 255) if lost else (0, 255, 0), 3)
         WebGUI.showImage(debug)
     Frequency.tick()
