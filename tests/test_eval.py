@@ -74,3 +74,13 @@ def test_score_leaves_rotation_out_for_point_estimates() -> None:
     assert values["scale_ratio"] == pytest.approx(2.0, rel=1e-3)
     assert values["ate_sim3_rmse_m"] < 0.01 < values["ate_se3_rmse_m"]  # type: ignore[operator]
     assert values["frames_total"] == 310 and values["frames_estimated"] == 300 and values["vo_ms_per_frame_median"] == 2.0
+
+
+def test_reference_runs_on_video_without_ground_truth(video_file: Path, tmp_path: Path) -> None:
+    reference = Path(__file__).resolve().parents[1] / "exercises" / "visual_odom" / "reference.py"
+    result = run_cli("run", reference, "--video", video_file, "--lockstep", "--no-gui", "--out", tmp_path, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "no ground truth with this input: using --scale unit" in result.stdout
+    estimated = np.loadtxt(tmp_path / "estimated.tum")
+    assert len(estimated) == 40
+    assert estimated[-1, 3] > 1.0  # unit steps forward (z) along the drive
