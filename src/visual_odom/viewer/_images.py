@@ -1,0 +1,131 @@
+"""The two image panels: newest raw message in, a scaled JPEG out at a bounded rate.
+
+Bus callbacks only store the newest serialized message (``offer``); one worker thread decodes,
+scales and hands the image to viser, which JPEG-encodes it on that same thread. Viser keeps
+only the newest value of an image for each tab, so a slow browser skips frames instead of
+queueing them, and nothing here can hold up a publisher.
+"""
+
+from __future__ import annotations
+
+import logging
+import textwrap
+import threading
+import time
+
+import cv2
+import numpy as np
+import viser
+
+from ..images import decode_image
+
+log = logging.getLogger(__name__)
+
+MAX_RATE_HZ = 15.0
+"""Most updates per second of each panel."""
+DISPLAY_WIDTH = 640
+"""Images wider than this are scaled down to it for display."""
+JPEG_QUALITY = 75
+
+
+def placeholder(text: str, width: int = DISPLAY_WIDTH, height: int = 194) -> np.ndarray:
+    """A dark RGB image saying ``text`` (wrapped): before the first frame, or why there is none."""
+    image = np.full((height, width, 3), 40, dtype=np.uint8)
+    lines = textwrap.wrap(text, width=58)[:5]
+    top = height // 2 - 11 * (len(lines) - 1)
+    for k, line in enumerate(lines):
+        cv2.putText(image, line, (16, top + 22 * k + 6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (210, 210, 210), 1, cv2.LINE_AA)
+    return image
+
+
+def display_rgb(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
+    """A BGR frame scaled down to at most ``width`` pixels wide, as RGB for viser."""
+    height, current = bgr.shape[:2]
+    if current > width:
+        bgr = cv2.resize(bgr, (width, max(1, round(height * width / current))), interpolation=cv2.INTER_AREA)
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+class _Panel:
+    def __init__(self, handle: viser.GuiImageHandle) -> None:
+        self.handle = handle
+        self.pending: bytes | None = None
+        self.next_due = 0.0
+        self.shown = 0
+        self.stamp_ns: int | None = None
+        self.error: str | None = None
+        self.size: tuple[int, int] | None = None
+        """(width, height) of the newest frame, as published."""
+
+
+class ImagePanels:
+    """Named image panels fed from the bus; ``start()`` runs the encoder thread."""
+
+    def __init__(self, handles: dict[str, viser.GuiImageHandle], max_rate_hz: float = MAX_RATE_HZ) -> None:
+        self._panels = {name: _Panel(handle) for name, handle in handles.items()}
+        self._period = 1.0 / max_rate_hz
+        self._cond = threading.Condition()
+        self._stopped = False
+        self._thread = threading.Thread(target=self._run, name="viewer-images", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def offer(self, name: str, raw: bytes) -> None:
+        """Keep ``raw`` (a serialized ``sensor_msgs/msg/Image``) as the panel's newest frame."""
+        with self._cond:
+            self._panels[name].pending = raw
+            self._cond.notify()
+
+    def shown(self, name: str) -> tuple[int, int | None]:
+        """(frames the panel has displayed, stamp of the newest one in ns)."""
+        with self._cond:
+            panel = self._panels[name]
+            return panel.shown, panel.stamp_ns
+
+    def size(self, name: str) -> tuple[int, int] | None:
+        """(width, height) of the newest frame the panel showed, as published."""
+        with self._cond:
+            return self._panels[name].size
+
+    def stop(self) -> None:
+        with self._cond:
+            self._stopped = True
+            self._cond.notify()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+
+    def _next_job(self) -> tuple[_Panel, bytes] | None:
+        """Wait for a panel with a pending frame whose rate limit allows it; None when stopped."""
+        with self._cond:
+            while not self._stopped:
+                now = time.monotonic()
+                waiting = [p for p in self._panels.values() if p.pending is not None]
+                due = [p for p in waiting if p.next_due <= now]
+                if due:
+                    panel = min(due, key=lambda p: p.next_due)
+                    raw, panel.pending = panel.pending, None
+                    panel.next_due = now + self._period
+                    assert raw is not None
+                    return panel, raw
+                timeout = min((p.next_due for p in waiting), default=now + 3600.0) - now
+                self._cond.wait(timeout=timeout)
+        return None
+
+    def _run(self) -> None:
+        while (job := self._next_job()) is not None:
+            panel, raw = job
+            try:
+                stamp_ns, bgr = decode_image(raw)
+            except Exception as err:  # a bad message must not end the panel: show why instead
+                if str(err) != panel.error:
+                    panel.error = str(err)
+                    log.warning("image panel: %s", err)
+                    panel.handle.image = placeholder(f"cannot show this image: {err}")
+                continue
+            panel.error = None
+            panel.handle.image = display_rgb(bgr)
+            with self._cond:
+                panel.shown += 1
+                panel.stamp_ns = stamp_ns
+                panel.size = (bgr.shape[1], bgr.shape[0])

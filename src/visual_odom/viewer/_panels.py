@@ -1,0 +1,229 @@
+"""Read-only panels: source and student status, trajectory errors with their plot, the console.
+
+Each panel keeps the text it last sent and sends again only when it changed, so a steady state
+costs no traffic.
+"""
+
+from __future__ import annotations
+
+import html
+import threading
+from collections import deque
+from typing import NamedTuple
+
+import numpy as np
+import viser
+import viser.uplot
+
+from ..runtime.controls import SourceStatus, StudentStatus
+from ._trajectories import Pairs
+
+CONSOLE_LINES = 300
+"""Lines of the student's output the console keeps."""
+PLOT_POINTS = 1000
+"""Most points sent per plot series; longer runs are thinned evenly."""
+
+
+class Rates(NamedTuple):
+    loop_hz: float | None
+    """The student's loop rate (LOOP_RATE topic), None when not heard from lately."""
+    estimate_hz: float | None
+    """Estimates received per second, None before any."""
+
+
+def _hz(value: float | None) -> str:
+    return "–" if value is None else f"{value:.1f} Hz"
+
+
+def source_markdown(status: SourceStatus | None, rates: Rates) -> str:
+    if status is None:
+        return "**Source** not available"
+    if status.finished:
+        state = "finished"
+    elif status.paused:
+        state = "paused"
+    else:
+        state = "playing"
+    total = f" of {status.frame_count}" if status.frame_count is not None else ""
+    extras = [f"×{status.playback_rate:g}"]
+    if status.loop:
+        extras.append("looping")
+    return (
+        f"**Source** {status.name} · {state} ({', '.join(extras)})  \n"
+        f"Frame {status.frame_index}{total}  \n"
+        f"Source {_hz(status.rate_hz)} · Student loop {_hz(rates.loop_hz)} · "
+        f"Estimates {_hz(rates.estimate_hz)}"
+    )
+
+
+def progress_percent(status: SourceStatus | None) -> float | None:
+    """Progress through a bag or file, 0–100; None for live sources or when unknown."""
+    if status is None or not status.frame_count:
+        return None
+    return float(np.clip(100.0 * status.frame_index / status.frame_count, 0.0, 100.0))
+
+
+def student_markdown(status: StudentStatus | None) -> str:
+    if status is None or status.state == "none":
+        return "**Student code** none (serve mode: publish on the topics yourself)"
+    where = f" · `{status.path}`" if status.path else ""
+    if status.state == "running":
+        text = "running"
+    elif status.state == "exited":
+        text = f"exited with code {status.exit_code}"
+    elif status.state == "crashed":
+        text = "crashed" + (f" (code {status.exit_code})" if status.exit_code is not None else "")
+    else:
+        text = status.state
+    return f"**Student code** {text}{where}"
+
+
+class Errors(NamedTuple):
+    """Position errors of the paired frames, metres."""
+
+    frames: np.ndarray
+    raw: np.ndarray
+    """``|estimate - ground truth|`` per pair, as published."""
+    aligned: np.ndarray | None
+    """The same after the Sim(3) fit of the estimate to the ground truth; None if not fitted."""
+
+
+def errors_of(pairs: Pairs, fit: tuple[float, np.ndarray, np.ndarray] | None) -> Errors:
+    """Errors of ``pairs``; ``fit`` is ``(s, R, t)`` with ``ground truth ≈ s R estimate + t``."""
+    raw = np.linalg.norm(pairs.estimate - pairs.ground_truth, axis=1)
+    aligned = None
+    if fit is not None:
+        s, r, t = fit
+        aligned = np.linalg.norm(s * pairs.estimate @ np.asarray(r).T + t - pairs.ground_truth, axis=1)
+    return Errors(pairs.frames, raw, aligned)
+
+
+def _rmse(errors: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(errors**2)))
+
+
+def metrics_markdown(has_ground_truth: bool, ground_truth_points: int, errors: Errors) -> str:
+    if not has_ground_truth and ground_truth_points == 0:
+        return "**Errors** this source has no ground truth"
+    if len(errors.raw) == 0:
+        return "**Errors** no estimate paired with the ground truth yet"
+    aligned = "–" if errors.aligned is None else f"{_rmse(errors.aligned):.3f} m"
+    current_aligned = "" if errors.aligned is None else f" ({errors.aligned[-1]:.3f} m aligned)"
+    return (
+        f"**Position error** {errors.raw[-1]:.3f} m{current_aligned}  \n"
+        f"**ATE RMSE** {_rmse(errors.raw):.3f} m · aligned {aligned} · {len(errors.raw)} frames"
+    )
+
+
+class StatusPanel:
+    """Source line, progress bar, student line."""
+
+    def __init__(self, gui: viser.GuiApi) -> None:
+        self._source = gui.add_markdown("**Source** waiting for the runtime")
+        self._progress = gui.add_progress_bar(0.0, visible=False)
+        self._student = gui.add_markdown(student_markdown(None))
+
+    def update(self, source: SourceStatus | None, student: StudentStatus | None, rates: Rates) -> None:
+        text = source_markdown(source, rates)
+        if self._source.content != text:
+            self._source.content = text
+        percent = progress_percent(source)
+        if percent is None:
+            if self._progress.visible:
+                self._progress.visible = False
+        else:
+            if abs(self._progress.value - percent) > 1e-6:
+                self._progress.value = percent
+            if not self._progress.visible:
+                self._progress.visible = True
+        text = student_markdown(student)
+        if self._student.content != text:
+            self._student.content = text
+
+
+class MetricsPanel:
+    """Current error, ATE RMSE, and the error plot over frames."""
+
+    def __init__(self, gui: viser.GuiApi) -> None:
+        self._text = gui.add_markdown("**Errors** waiting for ground truth")
+        empty = np.zeros(0)
+        self._aligned_shown = False
+        self._plot = gui.add_uplot(
+            (empty, empty, empty),
+            self._series(aligned=False),
+            title="Position error",
+            scales={"x": viser.uplot.Scale(time=False, auto=True)},
+            legend=viser.uplot.Legend(show=True),
+            aspect=2.0,
+            visible=False,
+        )
+        self._plotted = -1
+
+    @staticmethod
+    def _series(aligned: bool) -> tuple[viser.uplot.Series, ...]:
+        # uPlot cannot range a series of NaN: without a fit the aligned series is hidden instead.
+        return (
+            viser.uplot.Series(label="frame"),
+            viser.uplot.Series(label="error (m)", stroke="#dc2828", width=2),
+            viser.uplot.Series(label="aligned (m)", stroke="#2870dc", width=2, show=aligned),
+        )
+
+    def update(self, has_ground_truth: bool, ground_truth_points: int, errors: Errors) -> None:
+        text = metrics_markdown(has_ground_truth, ground_truth_points, errors)
+        if self._text.content != text:
+            self._text.content = text
+        count = len(errors.raw)
+        if count == self._plotted and errors.aligned is None:
+            return
+        self._plotted = count
+        if count < 2:
+            if self._plot.visible:
+                self._plot.visible = False
+            return
+        keep = np.unique(np.linspace(0, count - 1, min(count, PLOT_POINTS)).round().astype(int))
+        if (errors.aligned is not None) != self._aligned_shown:
+            self._aligned_shown = errors.aligned is not None
+            self._plot.series = self._series(aligned=self._aligned_shown)
+        aligned = errors.aligned if errors.aligned is not None else np.zeros(count)
+        self._plot.data = (errors.frames[keep].astype(np.float64), errors.raw[keep], aligned[keep])
+        if not self._plot.visible:
+            self._plot.visible = True
+
+
+class ConsolePanel:
+    """The last lines the student's process printed; ``add_line`` is safe from any thread."""
+
+    def __init__(self, gui: viser.GuiApi, max_lines: int = CONSOLE_LINES) -> None:
+        self._lines: deque[str] = deque(maxlen=max_lines)
+        self._lock = threading.Lock()
+        self._dirty = True
+        self._html = gui.add_html(self._render([]))
+
+    def add_line(self, line: str) -> None:
+        with self._lock:
+            self._lines.append(line.rstrip("\n"))
+            self._dirty = True
+
+    def lines(self) -> list[str]:
+        with self._lock:
+            return list(self._lines)
+
+    def flush(self) -> None:
+        """Send the console if it changed since the last flush."""
+        with self._lock:
+            if not self._dirty:
+                return
+            lines, self._dirty = list(self._lines), False
+        self._html.content = self._render(lines)
+
+    @staticmethod
+    def _render(lines: list[str]) -> str:
+        body = html.escape("\n".join(lines)) if lines else "(no output from the student code yet)"
+        # column-reverse keeps the box scrolled to its newest line without any script.
+        return (
+            '<div class="visual-odom-console" style="display:flex;flex-direction:column-reverse;'
+            "max-height:22em;overflow:auto;background:#111;color:#ddd;border-radius:4px;"
+            'margin:0 0.5em;padding:0.4em">'
+            '<pre style="margin:0;font-size:0.72em;line-height:1.3;white-space:pre-wrap;'
+            f'word-break:break-all">{body}</pre></div>'
+        )

@@ -1,0 +1,219 @@
+"""The 3D scene: both trajectories as growing polylines, the current poses, the camera follow.
+
+Following keeps the current pose (ground truth if any, else the estimate) where the tabs
+look: the scene's root node moves, not the tabs' cameras, so every tab keeps its own orbit.
+
+Everything is drawn in the display frame of ``_world`` (z up). A polyline is split into chunks
+of ``CHUNK_SEGMENTS`` segments, one viser line-segments node each: per update only the open
+chunk (at most ``CHUNK_SEGMENTS`` segments) is sent, closed chunks are never sent again, and a
+4,500-frame run is 45 nodes per trajectory. Viser keeps the scene's newest state and replays it
+to every tab that connects later, so a new tab gets the whole trajectory so far.
+
+The "align" view moves the estimate's chunks with a node transform (rotation, translation and
+uniform scale) instead of re-sending their points.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+import viser.transforms as vtf
+
+from ._trajectories import TrackRead
+from ._world import camera_wxyz_in_display, optical_to_display
+
+CHUNK_SEGMENTS = 100
+"""Segments per line-segments node."""
+
+GROUND_TRUTH_COLOR = (30, 170, 60)
+ESTIMATE_COLOR = (220, 40, 40)
+_LINE_PIXELS = 3.0
+_IDENTITY_WXYZ = np.array([1.0, 0.0, 0.0, 0.0])
+WORLD = "/world"
+"""Parent node of everything drawn in the display frame."""
+
+
+class Polyline:
+    """One trajectory as chunked line segments under ``name``; points are display-frame."""
+
+    def __init__(self, scene: viser.SceneApi, name: str, color: tuple[int, int, int]) -> None:
+        self._scene = scene
+        self._name = name
+        self._color = color
+        self._chunks: list[viser.LineSegmentsHandle] = []
+        self._points = np.zeros((0, 3))
+        """Display-frame points drawn in this run (a full KITTI run is ~100 kB)."""
+        self._generation: int | None = None
+        self._transform: tuple[float, np.ndarray, np.ndarray] = (1.0, _IDENTITY_WXYZ, np.zeros(3))
+
+    @property
+    def count(self) -> int:
+        """Points drawn in this run."""
+        return len(self._points)
+
+    @property
+    def chunk_count(self) -> int:
+        return len(self._chunks)
+
+    @property
+    def last_point(self) -> np.ndarray | None:
+        """The newest drawn point (display frame, before any transform)."""
+        return self._points[-1].copy() if len(self._points) else None
+
+    def next_read_start(self) -> int:
+        """Where the next read of the track should start: the newest drawn point, to see it change."""
+        return max(len(self._points) - 1, 0)
+
+    def update(self, read: TrackRead) -> None:
+        """Draw what is new in ``read`` (a read from ``next_read_start()``)."""
+        if read.generation != self._generation:
+            self.clear()
+            self._generation = read.generation
+            if read.start != 0:
+                return  # a new run: the next read starts at its first point
+        if len(read.positions) == 0:
+            return
+        new = optical_to_display(read.positions)
+        first_changed = read.start
+        if read.start < len(self._points) and np.array_equal(self._points[read.start], new[0]):
+            first_changed += 1
+        self._points = np.concatenate([self._points[: read.start], new])
+        if first_changed < len(self._points):
+            self._redraw_from(first_changed)
+
+    def _redraw_from(self, first_changed: int) -> None:
+        # Segment i joins points i and i+1; chunk k holds segments [k*N, (k+1)*N).
+        segment_count = len(self._points) - 1
+        if segment_count <= 0:
+            return
+        first_chunk = max(first_changed - 1, 0) // CHUNK_SEGMENTS
+        last_chunk = (segment_count - 1) // CHUNK_SEGMENTS
+        for k in range(first_chunk, last_chunk + 1):
+            lo = k * CHUNK_SEGMENTS
+            hi = min((k + 1) * CHUNK_SEGMENTS, segment_count)
+            pts = self._points[lo : hi + 1]
+            segments = np.stack([pts[:-1], pts[1:]], axis=1).astype(np.float32)
+            if k < len(self._chunks):
+                self._chunks[k].points = segments
+            else:
+                scale, wxyz, position = self._transform
+                self._chunks.append(
+                    self._scene.add_line_segments(
+                        f"{self._name}/chunk_{k:05d}",
+                        segments,
+                        self._color,
+                        thickness=_LINE_PIXELS,
+                        thickness_units="screen",
+                        scale=scale,
+                        wxyz=wxyz,
+                        position=position,
+                    )
+                )
+
+    def set_transform(self, scale: float, wxyz: np.ndarray, position: np.ndarray) -> None:
+        """Show every chunk as ``p -> scale * R(wxyz) p + position`` (display frame)."""
+        self._transform = (float(scale), np.asarray(wxyz, dtype=np.float64), np.asarray(position, dtype=np.float64))
+        for chunk in self._chunks:
+            chunk.scale = self._transform[0]
+            chunk.wxyz = self._transform[1]
+            chunk.position = self._transform[2]
+
+    def clear(self) -> None:
+        for chunk in self._chunks:
+            chunk.remove()
+        self._chunks = []
+        self._points = np.zeros((0, 3))
+        self._generation = None
+
+
+class TrajectoryScene:
+    """The scene: grid, axes, both polylines and current-pose markers, camera follow."""
+
+    def __init__(self, server: viser.ViserServer, frustum_aspect: float = 2.0) -> None:
+        scene = server.scene
+        scene.set_up_direction("+z")
+        server.initial_camera.position = (-35.0, -25.0, 30.0)
+        server.initial_camera.look_at = (0.0, 0.0, 0.0)
+        # Everything hangs under /world; following moves /world, never a tab's camera, so each
+        # tab keeps its own orbit and no camera update can race the browser's own.
+        self._world = scene.add_frame(f"{WORLD}", show_axes=False)
+        scene.add_grid(
+            f"{WORLD}/grid", width=200.0, height=200.0, plane="xy", cell_size=5.0, section_size=50.0,
+            infinite_grid=True, fade_distance=400.0,
+        )
+        scene.add_frame(f"{WORLD}/origin", axes_length=2.0, axes_radius=0.08)
+        self.ground_truth = Polyline(scene, f"{WORLD}/ground_truth", GROUND_TRUTH_COLOR)
+        self.estimate = Polyline(scene, f"{WORLD}/estimate", ESTIMATE_COLOR)
+        self._gt_pose = scene.add_camera_frustum(
+            f"{WORLD}/ground_truth_pose", fov=np.deg2rad(40.0), aspect=frustum_aspect, scale=2.0,
+            thickness=2.0, thickness_units="screen", color=GROUND_TRUTH_COLOR, visible=False,
+        )
+        self._est_marker = scene.add_icosphere(
+            f"{WORLD}/estimate_position", radius=0.6, color=ESTIMATE_COLOR, visible=False
+        )
+        self._alignment: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.follow = True
+
+    @property
+    def world_offset(self) -> np.ndarray:
+        """Where the display frame's origin is drawn (it moves while following)."""
+        return np.asarray(self._world.position)
+
+    def update(self, ground_truth: TrackRead, estimate: TrackRead,
+               gt_pose: tuple[np.ndarray, tuple[float, float, float, float]] | None) -> None:
+        """Draw what is new; ``gt_pose`` is the newest ground-truth (optical position, xyzw)."""
+        self.ground_truth.update(ground_truth)
+        self.estimate.update(estimate)
+        if gt_pose is not None and self.ground_truth.count:
+            position, wxyz = optical_to_display(gt_pose[0]), camera_wxyz_in_display(gt_pose[1])
+            if not (np.array_equal(self._gt_pose.position, position) and np.array_equal(self._gt_pose.wxyz, wxyz)):
+                self._gt_pose.position, self._gt_pose.wxyz = position, wxyz
+            if not self._gt_pose.visible:
+                self._gt_pose.visible = True
+        elif self._gt_pose.visible and not self.ground_truth.count:
+            self._gt_pose.visible = False
+        newest_est = self._newest_estimate()
+        if newest_est is not None:
+            if not np.array_equal(self._est_marker.position, newest_est):
+                self._est_marker.position = newest_est
+            if not self._est_marker.visible:
+                self._est_marker.visible = True
+        elif self._est_marker.visible:
+            self._est_marker.visible = False
+        if self.follow:
+            target = self._gt_pose.position if self._gt_pose.visible else newest_est
+            self._follow(np.zeros(3) if target is None else np.asarray(target))  # nothing yet: the origin
+
+    def _newest_estimate(self) -> np.ndarray | None:
+        last = self.estimate.last_point
+        if last is None:
+            return None
+        if self._alignment is None:
+            return last
+        scale, wxyz, position = self._alignment
+        return scale * vtf.SO3(wxyz).apply(last) + position
+
+    def set_frustum_aspect(self, aspect: float) -> None:
+        """Width over height of the input images, for the ground-truth camera's frustum."""
+        if abs(self._gt_pose.aspect - aspect) > 1e-3:
+            self._gt_pose.aspect = aspect
+
+    def set_alignment(self, alignment: tuple[float, np.ndarray, np.ndarray] | None) -> None:
+        """Show the estimate through a display-frame similarity ``(s, wxyz, t)``, or as is (None)."""
+        self._alignment = alignment
+        if alignment is None:
+            self.estimate.set_transform(1.0, _IDENTITY_WXYZ, np.zeros(3))
+        else:
+            self.estimate.set_transform(*alignment)
+
+    def _follow(self, target: np.ndarray) -> None:
+        """Draw the display frame shifted so that ``target`` sits where the tabs look (the origin)."""
+        offset = -np.asarray(target, dtype=np.float64)
+        if not np.allclose(self._world.position, offset, atol=1e-4):
+            self._world.position = offset
+
+    def clear(self) -> None:
+        self.ground_truth.clear()
+        self.estimate.clear()
+        self._gt_pose.visible = False
+        self._est_marker.visible = False

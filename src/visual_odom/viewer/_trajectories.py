@@ -1,0 +1,152 @@
+"""What the viewer knows of the two trajectories: stamped positions, pairing, export.
+
+Positions here are in the ground-truth convention (camera 0's optical frame at frame 0, metres);
+only the scene turns them into the display frame. Bus callbacks write, one viewer thread reads.
+
+A trajectory *run* restarts by itself when a stamp goes back in time (the source restarted,
+looped, or a new source's stamps start earlier): the old run is dropped and ``generation``
+grows, so readers know to redraw. A stamp equal to the newest one replaces that point (a loop
+that is faster than the frames publishes the same frame's estimate again).
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import NamedTuple
+
+import numpy as np
+
+_IDENTITY_XYZW = (0.0, 0.0, 0.0, 1.0)
+
+
+class TrackRead(NamedTuple):
+    generation: int
+    start: int
+    """Index of ``positions[0]`` in the run."""
+    positions: np.ndarray
+    """``(M, 3)`` optical-frame positions from ``start`` to the end of the run."""
+
+
+class Pairs(NamedTuple):
+    """Estimates matched to ground truth by stamp, in ground-truth order."""
+
+    frames: np.ndarray
+    """``(K,)`` index of each pair's frame in the ground-truth run."""
+    ground_truth: np.ndarray
+    """``(K, 3)``"""
+    estimate: np.ndarray
+    """``(K, 3)``"""
+
+
+class _Track:
+    def __init__(self) -> None:
+        self.generation = 0
+        self.stamps: list[int] = []
+        self.positions: list[tuple[float, float, float]] = []
+        self.orientations: list[tuple[float, float, float, float]] = []
+        self.index_of: dict[int, int] = {}
+
+    def add(self, stamp_ns: int, xyz: tuple[float, float, float], quat_xyzw: tuple[float, float, float, float]) -> int:
+        """Append (or replace the newest point); returns the point's index in the run."""
+        if self.stamps and stamp_ns == self.stamps[-1]:
+            self.positions[-1], self.orientations[-1] = xyz, quat_xyzw
+            return len(self.stamps) - 1
+        if self.stamps and stamp_ns < self.stamps[-1]:
+            self.clear()
+        self.index_of[stamp_ns] = len(self.stamps)
+        self.stamps.append(stamp_ns)
+        self.positions.append(xyz)
+        self.orientations.append(quat_xyzw)
+        return len(self.stamps) - 1
+
+    def clear(self) -> None:
+        self.generation += 1
+        self.stamps.clear()
+        self.positions.clear()
+        self.orientations.clear()
+        self.index_of.clear()
+
+    def read(self, start: int) -> TrackRead:
+        start = max(0, min(start, len(self.positions)))
+        points = np.array(self.positions[start:], dtype=np.float64).reshape(-1, 3)
+        return TrackRead(self.generation, start, points)
+
+    def tum(self) -> str:
+        return "".join(
+            f"{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d} "
+            f"{x:.9g} {y:.9g} {z:.9g} {qx:.9g} {qy:.9g} {qz:.9g} {qw:.9g}\n"
+            for stamp, (x, y, z), (qx, qy, qz, qw) in zip(self.stamps, self.positions, self.orientations)
+        )
+
+
+class TrajectoryStore:
+    """Ground truth and estimates of the current runs, safe to use from any thread."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._ground_truth = _Track()
+        self._estimate = _Track()
+
+    # --- writers (bus callbacks)
+    def add_ground_truth(
+        self, stamp_ns: int, xyz: tuple[float, float, float], quat_xyzw: tuple[float, float, float, float]
+    ) -> None:
+        with self._lock:
+            self._ground_truth.add(stamp_ns, xyz, quat_xyzw)
+
+    def add_estimate(self, stamp_ns: int, xyz: tuple[float, float, float]) -> None:
+        with self._lock:
+            self._estimate.add(stamp_ns, xyz, _IDENTITY_XYZW)
+
+    def reset(self) -> None:
+        """Forget both runs (the Reset button, a source switch)."""
+        with self._lock:
+            self._ground_truth.clear()
+            self._estimate.clear()
+
+    def reset_estimate(self) -> None:
+        """Forget the estimate only (the student restarted)."""
+        with self._lock:
+            self._estimate.clear()
+
+    # --- readers
+    def read_ground_truth(self, start: int) -> TrackRead:
+        with self._lock:
+            return self._ground_truth.read(start)
+
+    def read_estimate(self, start: int) -> TrackRead:
+        with self._lock:
+            return self._estimate.read(start)
+
+    def latest_ground_truth_pose(self) -> tuple[np.ndarray, tuple[float, float, float, float]] | None:
+        with self._lock:
+            track = self._ground_truth
+            if not track.positions:
+                return None
+            return np.array(track.positions[-1]), track.orientations[-1]
+
+    def counts(self) -> tuple[int, int]:
+        """(ground-truth points, estimated points) in the current runs."""
+        with self._lock:
+            return len(self._ground_truth.stamps), len(self._estimate.stamps)
+
+    def pairs(self) -> Pairs:
+        with self._lock:
+            gt, est = self._ground_truth, self._estimate
+            matched = sorted(
+                (gt.index_of[stamp], i) for i, stamp in enumerate(est.stamps) if stamp in gt.index_of
+            )
+            frames = np.array([g for g, _ in matched], dtype=np.int64)
+            gt_xyz = np.array([gt.positions[g] for g, _ in matched], dtype=np.float64).reshape(-1, 3)
+            est_xyz = np.array([est.positions[e] for _, e in matched], dtype=np.float64).reshape(-1, 3)
+        return Pairs(frames, gt_xyz, est_xyz)
+
+    def ground_truth_tum(self) -> str:
+        """The ground-truth run as TUM lines: ``stamp x y z qx qy qz qw``, stamp in seconds."""
+        with self._lock:
+            return self._ground_truth.tum()
+
+    def estimate_tum(self) -> str:
+        """The estimated run as TUM lines; estimates carry no orientation, so ``0 0 0 1``."""
+        with self._lock:
+            return self._estimate.tum()

@@ -1,0 +1,297 @@
+"""The web viewer: a viser server fed from the ROS 2 topics and driving ``RuntimeControls``.
+
+Threads: the runtime's executor runs our subscription callbacks, which only store what arrived
+(newest image message, stamped positions, loop rate). The images thread encodes the panels;
+the refresh thread draws the scene (20 Hz), the status (5 Hz), errors and alignment (2 Hz) and
+the console. Viser's own threads serve the page and run the control handlers.
+
+When trajectories restart: each one by itself when its stamps go back in time (the source
+restarted or looped, or the new source's stamps start earlier); both when the source changes
+(chosen or uploaded in the page, or seen in the runtime's status under a new name); the
+estimate alone when the student code is restarted from the page; both with the Reset button.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+
+import numpy as np
+import rclpy.node
+import viser
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+
+from .. import topics
+from ..metrics import Alignment, umeyama_alignment
+from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
+from ..types import stamp_to_ns
+from ._controls import MAX_UPLOAD_BYTES, Controls
+from ._images import JPEG_QUALITY, ImagePanels, placeholder
+from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
+from ._scene import TrajectoryScene
+from ._trajectories import Pairs, TrajectoryStore
+from ._world import similarity_in_display
+
+log = logging.getLogger(__name__)
+
+SCENE_PERIOD_S = 0.05
+STATUS_PERIOD_S = 0.2
+METRICS_PERIOD_S = 0.5
+LOOP_RATE_STALE_S = 3.0
+"""A loop rate older than this is shown as unknown (the student stopped or never ticked)."""
+ESTIMATE_RATE_WINDOW_S = 2.0
+
+
+class Viewer:
+    """The exercise's web page, served by viser on ``host:port`` (or the next free port).
+
+    Subscribes on ``node`` (which the caller spins) with its own callback group; the
+    runtime's source and student process are driven through ``controls``.
+    """
+
+    def __init__(
+        self,
+        node: rclpy.node.Node,
+        controls: RuntimeControls,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        *,
+        max_upload_bytes: int = MAX_UPLOAD_BYTES,
+    ) -> None:
+        self._node = node
+        self._controls = controls
+        self._store = TrajectoryStore()
+        self._rate_lock = threading.Lock()
+        self._loop_rate: tuple[float, float] | None = None  # (Hz, monotonic time received)
+        self._estimate_times: deque[float] = deque()
+        self._source_name: str | None = None
+        self._has_ground_truth = False
+        self._align = False
+        self._alignment_shown = False
+        self._stop = threading.Event()
+        logging.getLogger("websockets").setLevel(logging.WARNING)  # no line per tab connecting
+
+        self._server = viser.ViserServer(host=host, port=port, label="Visual odometry", verbose=False)
+        try:
+            self._build_page(max_upload_bytes)
+        except BaseException:
+            self._server.stop()
+            raise
+        self._images.start()
+
+        self._group = MutuallyExclusiveCallbackGroup()
+        self._subscriptions = [
+            node.create_subscription(
+                topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, lambda raw: self._images.offer("input", raw),
+                topics.IMAGE_RAW.qos, callback_group=self._group, raw=True,
+            ),
+            node.create_subscription(
+                topics.IMAGE_DEBUG.msg_type, topics.IMAGE_DEBUG.name, lambda raw: self._images.offer("debug", raw),
+                topics.IMAGE_DEBUG.qos, callback_group=self._group, raw=True,
+            ),
+            node.create_subscription(
+                topics.GT_POSE.msg_type, topics.GT_POSE.name, self._on_ground_truth,
+                topics.GT_POSE.qos, callback_group=self._group,
+            ),
+            node.create_subscription(
+                topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, self._on_estimate,
+                topics.ESTIMATED_POINT.qos, callback_group=self._group,
+            ),
+            node.create_subscription(
+                topics.LOOP_RATE.msg_type, topics.LOOP_RATE.name, self._on_loop_rate,
+                topics.LOOP_RATE.qos, callback_group=self._group,
+            ),
+        ]
+        controls.add_console_listener(self._console.add_line)
+        self._refresher = threading.Thread(target=self._refresh_loop, name="viewer-refresh", daemon=True)
+        self._refresher.start()
+
+    # --- the page
+    def _build_page(self, max_upload_bytes: int) -> None:
+        gui = self._server.gui
+        gui.configure_theme(control_width="large", show_logo=False, show_share_button=False)
+        with gui.add_folder("Images"):
+            input_image = gui.add_image(
+                placeholder(f"waiting for {topics.IMAGE_RAW.name}"), label="Input", format="jpeg", jpeg_quality=JPEG_QUALITY
+            )
+            debug_image = gui.add_image(
+                placeholder(f"waiting for {topics.IMAGE_DEBUG.name}"), label="Debug", format="jpeg", jpeg_quality=JPEG_QUALITY
+            )
+        self._images = ImagePanels({"input": input_image, "debug": debug_image})
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Status", viser.Icon.GAUGE):
+            self._status = StatusPanel(gui)
+            self._metrics = MetricsPanel(gui)
+        with tabs.add_tab("Controls", viser.Icon.ADJUSTMENTS):
+            self._page_controls = Controls(
+                self._server,
+                self._controls,
+                on_source_changed=self._source_changed_from_page,
+                on_student_restarted=self._store.reset_estimate,
+                on_reset=self._store.reset,
+                on_align=self._set_align,
+                on_follow=self._set_follow,
+                downloads=self._downloads,
+                max_upload_bytes=max_upload_bytes,
+            )
+        with tabs.add_tab("Console", viser.Icon.TERMINAL):
+            self._console = ConsolePanel(gui)
+        self._scene = TrajectoryScene(self._server)
+
+    @property
+    def url(self) -> str:
+        return f"http://{self._server.get_host()}:{self._server.get_port()}"
+
+    def close(self) -> None:
+        """Stop serving. The subscriptions stay until the node goes (they only store, and
+        destroying them under a spinning executor breaks its wait set)."""
+        self._stop.set()
+        self._refresher.join(timeout=5.0)
+        self._images.stop()
+        self._page_controls.close()
+        self._server.stop()
+
+    # --- bus callbacks: store only
+    def _on_ground_truth(self, msg: object) -> None:
+        stamp = msg.header.stamp  # type: ignore[attr-defined]
+        p, q = msg.pose.position, msg.pose.orientation  # type: ignore[attr-defined]
+        self._store.add_ground_truth(stamp_to_ns(stamp.sec, stamp.nanosec), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+
+    def _on_estimate(self, msg: object) -> None:
+        stamp = msg.header.stamp  # type: ignore[attr-defined]
+        p = msg.point  # type: ignore[attr-defined]
+        self._store.add_estimate(stamp_to_ns(stamp.sec, stamp.nanosec), (p.x, p.y, p.z))
+        now = time.monotonic()
+        with self._rate_lock:
+            self._estimate_times.append(now)
+
+    def _on_loop_rate(self, msg: object) -> None:
+        with self._rate_lock:
+            self._loop_rate = (float(msg.data), time.monotonic())  # type: ignore[attr-defined]
+
+    def _rates(self) -> Rates:
+        now = time.monotonic()
+        with self._rate_lock:
+            times = self._estimate_times
+            while times and times[0] < now - ESTIMATE_RATE_WINDOW_S:
+                times.popleft()
+            estimate_hz = None
+            if len(times) >= 2:
+                estimate_hz = (len(times) - 1) / max(times[-1] - times[0], 1e-6)
+            elif times:
+                estimate_hz = 1.0 / ESTIMATE_RATE_WINDOW_S
+            loop_hz = None
+            if self._loop_rate is not None and now - self._loop_rate[1] < LOOP_RATE_STALE_S:
+                loop_hz = self._loop_rate[0]
+        return Rates(loop_hz, estimate_hz)
+
+    # --- page actions
+    def _source_changed_from_page(self) -> None:
+        self._store.reset()
+        try:
+            self._source_name = self._controls.source_status().name
+        except Exception:
+            self._source_name = None
+
+    def _set_align(self, on: bool) -> None:
+        self._align = on  # the refresh thread applies it: it alone draws the scene
+
+    def _set_follow(self, on: bool) -> None:
+        self._scene.follow = on
+
+    def _downloads(self, which: str) -> str:
+        """The TUM text of ``estimated`` or ``groundtruth`` (the current runs)."""
+        return self._store.estimate_tum() if which == "estimated" else self._store.ground_truth_tum()
+
+    # --- the refresh thread
+    def _refresh_loop(self) -> None:
+        next_status = next_metrics = 0.0
+        while not self._stop.wait(SCENE_PERIOD_S):
+            try:
+                now = time.monotonic()
+                if now >= next_status:
+                    next_status = now + STATUS_PERIOD_S
+                    self._refresh_status()
+                self._refresh_scene()
+                if now >= next_metrics:
+                    next_metrics = now + METRICS_PERIOD_S
+                    self._refresh_metrics()
+                self._console.flush()
+            except Exception:
+                if self._stop.is_set():
+                    return
+                log.exception("viewer refresh failed")
+
+    def _refresh_scene(self) -> None:
+        scene = self._scene
+        if self._alignment_shown and not self._align:
+            scene.set_alignment(None)
+            self._alignment_shown = False
+        elif self._align and not self._alignment_shown:
+            self._refresh_metrics()
+        gt = self._store.read_ground_truth(scene.ground_truth.next_read_start())
+        est = self._store.read_estimate(scene.estimate.next_read_start())
+        scene.update(gt, est, self._store.latest_ground_truth_pose())
+        size = self._images.size("input")
+        if size is not None:
+            scene.set_frustum_aspect(size[0] / size[1])
+
+    def _refresh_status(self) -> None:
+        source: SourceStatus | None
+        student: StudentStatus | None
+        try:
+            source = self._controls.source_status()
+        except Exception:
+            log.debug("source_status failed", exc_info=True)
+            source = None
+        try:
+            student = self._controls.student_status()
+        except Exception:
+            log.debug("student_status failed", exc_info=True)
+            student = None
+        if source is not None:
+            if self._source_name is not None and source.name != self._source_name:
+                self._store.reset()
+            self._source_name = source.name
+        self._has_ground_truth = bool(source and source.has_ground_truth)
+        self._status.update(source, student, self._rates())
+        self._page_controls.refresh(source, student)
+
+    def _refresh_metrics(self) -> None:
+        pairs = self._store.pairs()
+        fit = _fit(pairs)
+        errors = errors_of(pairs, None if fit is None else (fit.scale, fit.rotation, fit.translation))
+        gt_points, _ = self._store.counts()
+        self._metrics.update(self._has_ground_truth, gt_points, errors)
+        if self._align:
+            self._scene.set_alignment(
+                None if fit is None else similarity_in_display(fit.scale, fit.rotation, fit.translation)
+            )
+            self._alignment_shown = True
+
+    # --- for tests and tools
+    def errors(self) -> Errors:
+        """The current errors of the paired frames (what the Status tab shows)."""
+        pairs = self._store.pairs()
+        fit = _fit(pairs)
+        return errors_of(pairs, None if fit is None else (fit.scale, fit.rotation, fit.translation))
+
+    def trajectory_counts(self) -> tuple[int, int]:
+        """(ground-truth points, estimated points) of the current runs."""
+        return self._store.counts()
+
+    def frames_shown(self) -> dict[str, tuple[int, int | None]]:
+        """Per image panel (``input``, ``debug``): frames displayed, stamp of the newest (ns)."""
+        return {name: self._images.shown(name) for name in ("input", "debug")}
+
+
+def _fit(pairs: Pairs) -> Alignment | None:
+    """The Sim(3) of the estimate onto the ground truth, when the pairs determine one."""
+    if len(pairs.frames) < 3:
+        return None
+    try:
+        return umeyama_alignment(pairs.estimate, pairs.ground_truth, with_scale=True)
+    except (ValueError, np.linalg.LinAlgError):
+        return None

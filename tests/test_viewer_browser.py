@@ -1,0 +1,208 @@
+"""The real thing: ``visual-odom run template.py --bag BAG`` in a child process, driven from chromium.
+
+One runtime and one browser for the module; the tests run in order on the same session (bag,
+downloads, then an uploaded video, then the student code stopped and restarted). Each test
+saves a screenshot of the page in its tmp folder.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import re
+import socket
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from visual_odom.bagtools import kitti_to_bag
+
+REPO = Path(__file__).resolve().parents[1]
+TEMPLATE = REPO / "exercises" / "visual_odom" / "template.py"
+KITTI_FIXTURE = REPO / "fixtures" / "kitti00_100f"
+VIDEO_FIXTURE = REPO / "fixtures" / "kitti00_40f.mp4"
+BAG_FRAMES = 30
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run",
+]
+URL_LINE = re.compile(r"visual-odom viewer: (http://\S+)")
+TIMEOUT_MS = 20_000
+PANEL_IMAGES = 'img[src^="blob:"]'
+"""The Input and Debug panels, in that order (viser shows a GUI image as a blob URL)."""
+
+pytestmark = pytest.mark.skipif(not os.access(CHROMIUM, os.X_OK), reason=f"{CHROMIUM} missing: apt-get install chromium")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Cli:
+    """``visual-odom run`` in a child process; its output is drained (and kept) by two threads."""
+
+    def __init__(self, *args: object) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
+        )
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.output: list[str] = []
+        for stream in (self.process.stdout, self.process.stderr):
+            threading.Thread(target=self._drain, args=(stream,), daemon=True).start()
+
+    def _drain(self, stream) -> None:  # type: ignore[no-untyped-def]
+        for line in stream:
+            self.output.append(line)
+            self.lines.put(line)
+
+    def url(self, timeout: float = 60.0) -> str:
+        while True:
+            try:
+                line = self.lines.get(timeout=timeout)
+            except queue.Empty:
+                raise AssertionError("no viewer URL printed:\n" + "".join(self.output)) from None
+            if match := URL_LINE.search(line):
+                return match.group(1)
+
+    def stop(self) -> int:
+        self.process.terminate()
+        try:
+            return self.process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            return self.process.wait()
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Cli, str]]:
+    bag = kitti_to_bag(KITTI_FIXTURE, tmp_path_factory.mktemp("viewer") / "bag", frames=BAG_FRAMES)
+    port = free_port()
+    cli = Cli("run", TEMPLATE, "--bag", bag, "--port", port, "--loop")
+    try:
+        url = cli.url()
+        assert url == f"http://127.0.0.1:{port}"
+        yield cli, url
+    finally:
+        code = cli.stop()
+        assert code in (0, 130, -15), "".join(cli.output)
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    from playwright.sync_api import expect, sync_playwright
+
+    expect.set_options(timeout=TIMEOUT_MS)
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture
+def page(browser, session: tuple[Cli, str], tmp_path: Path):  # type: ignore[no-untyped-def]
+    context = browser.new_context(viewport={"width": 1280, "height": 900}, accept_downloads=True)
+    page = context.new_page()
+    page.set_default_timeout(TIMEOUT_MS)
+    page.goto(session[1])
+    page.get_by_text("Visual odometry").wait_for()
+    yield page
+    page.screenshot(path=str(tmp_path / "page.png"))
+    context.close()
+
+
+def image_sources(page) -> list[str]:  # type: ignore[no-untyped-def]
+    """``src`` of the Input and Debug panels (a new blob URL for every frame shown)."""
+    return page.evaluate("(css) => Array.from(document.querySelectorAll(css)).map(i => i.src)", PANEL_IMAGES)
+
+
+def wait_for_new_images(page, before: list[str], panels: tuple[int, ...] = (0, 1)) -> None:  # type: ignore[no-untyped-def]
+    page.wait_for_function(
+        """([css, before, panels]) => {
+            const now = Array.from(document.querySelectorAll(css)).map(i => i.src);
+            return panels.every(k => now[k] && now[k] !== before[k]);
+        }""",
+        arg=[PANEL_IMAGES, before, list(panels)],
+        timeout=TIMEOUT_MS,
+    )
+
+
+def status_text(page) -> str:  # type: ignore[no-untyped-def]
+    return page.get_by_text(re.compile(r"^Source ")).first.inner_text()
+
+
+def frame_index(page) -> int:  # type: ignore[no-untyped-def]
+    match = re.search(r"Frame (\d+)", page.get_by_text(re.compile(r"Frame \d+")).first.inner_text())
+    assert match is not None
+    return int(match.group(1))
+
+
+def test_both_image_panels_update(page) -> None:  # type: ignore[no-untyped-def]
+    from playwright.sync_api import expect
+
+    expect(page.get_by_text(f"of {BAG_FRAMES}")).to_be_visible()
+    wait_for_new_images(page, ["", ""])  # the bag's frame, and the template's showImage
+    first = image_sources(page)
+    wait_for_new_images(page, first)  # and they keep coming
+    expect(page.get_by_text("Student code running")).to_be_visible()
+    expect(page.get_by_text(re.compile(r"Student loop \d+\.\d Hz"))).to_be_visible()
+
+
+def test_trajectories_download_as_tum(page) -> None:  # type: ignore[no-untyped-def]
+    from playwright.sync_api import expect
+
+    expect(page.get_by_text("ATE RMSE")).to_be_visible()  # estimates paired with the bag's poses
+    page.get_by_role("tab", name="Controls").click()
+    for button, name in (("Ground truth", "groundtruth.tum"), ("Estimate", "estimated.tum")):
+        with page.expect_download() as download:
+            page.get_by_role("button", name=button, exact=True).click()
+        assert download.value.suggested_filename == name
+        rows = [line.split() for line in Path(download.value.path()).read_text().splitlines()]
+        assert rows and all(len(row) == 8 for row in rows)
+        stamps = [float(row[0]) for row in rows]
+        assert stamps == sorted(stamps)
+    assert [float(v) for v in rows[-1][1:4]] == [0.0, 0.0, 0.0]  # the template's estimate
+
+
+def test_an_uploaded_video_becomes_the_source(page) -> None:  # type: ignore[no-untyped-def]
+    from playwright.sync_api import expect
+
+    page.get_by_role("tab", name="Controls").click()
+    with page.expect_file_chooser() as chooser:
+        page.get_by_role("button", name="Upload video").click()
+    chooser.value.set_files(str(VIDEO_FIXTURE))
+    expect(page.get_by_text(f"Playing uploaded {VIDEO_FIXTURE.name}")).to_be_visible()
+    page.get_by_role("tab", name="Status").click()
+    expect(page.get_by_text(f"Source video {VIDEO_FIXTURE.name}")).to_be_visible()
+    expect(page.get_by_text("of 40")).to_be_visible()
+    expect(page.get_by_text("this source has no ground truth")).to_be_visible()
+    before = image_sources(page)
+    seen = frame_index(page)
+    page.wait_for_function(
+        """(seen) => { const m = document.body.innerText.match(/Frame (\\d+) of 40/);
+                       return m && Number(m[1]) > seen; }""",
+        arg=seen,
+    )
+    wait_for_new_images(page, before, panels=(0,))
+
+
+def test_the_student_code_stops_and_restarts_from_the_page(page) -> None:  # type: ignore[no-untyped-def]
+    from playwright.sync_api import expect
+
+    page.get_by_role("tab", name="Controls").click()
+    page.get_by_role("button", name="Stop student").click()
+    page.get_by_role("tab", name="Status").click()
+    expect(page.get_by_text(re.compile(r"Student code exited with code"))).to_be_visible()
+    expect(page.get_by_text("Estimates –")).to_be_visible()  # nobody estimates any more
+    page.get_by_role("tab", name="Controls").click()
+    page.get_by_role("button", name="Restart student").click()
+    page.get_by_role("tab", name="Status").click()
+    expect(page.get_by_text("Student code running")).to_be_visible()
+    expect(page.get_by_text(re.compile(r"Estimates \d+\.\d Hz"))).to_be_visible()  # the new process works

@@ -1,0 +1,241 @@
+"""The viewer's parts without a bus or a browser: frames, trajectories, chunking, panels, uploads."""
+
+from __future__ import annotations
+
+import stat
+
+import numpy as np
+import pytest
+import viser
+import viser.transforms as vtf
+
+from visual_odom.metrics import ate_sim3_rmse_m
+from visual_odom.runtime.controls import SourceStatus, StudentStatus
+from visual_odom.viewer._controls import UploadFolder, sanitized_filename, upload_problem
+from visual_odom.viewer._panels import (
+    ConsolePanel,
+    Rates,
+    errors_of,
+    metrics_markdown,
+    progress_percent,
+    source_markdown,
+    student_markdown,
+)
+from visual_odom.viewer._scene import CHUNK_SEGMENTS, Polyline, TrajectoryScene
+from visual_odom.viewer._trajectories import TrajectoryStore
+from visual_odom.viewer._world import (
+    camera_wxyz_in_display,
+    optical_to_display,
+    similarity_in_display,
+)
+
+SEC = 1_000_000_000
+
+
+def test_display_frame_is_z_up_with_the_camera_looking_along_x() -> None:
+    np.testing.assert_allclose(optical_to_display([0.0, 0.0, 1.0]), [1.0, 0.0, 0.0])  # forward
+    np.testing.assert_allclose(optical_to_display([1.0, 0.0, 0.0]), [0.0, -1.0, 0.0])  # right
+    np.testing.assert_allclose(optical_to_display([0.0, 1.0, 0.0]), [0.0, 0.0, -1.0])  # down
+    # A camera at frame 0 (identity in the optical world) looks along display +x, image down = -z.
+    r = vtf.SO3(camera_wxyz_in_display((0.0, 0.0, 0.0, 1.0))).as_matrix()
+    np.testing.assert_allclose(r @ [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(r @ [0.0, 1.0, 0.0], [0.0, 0.0, -1.0], atol=1e-12)
+
+
+def test_a_similarity_moved_to_the_display_frame_maps_display_points_the_same_way() -> None:
+    rng = np.random.default_rng(3)
+    rotation = vtf.SO3.exp(rng.normal(size=3)).as_matrix()
+    scale, translation = 2.5, rng.normal(size=3)
+    points = rng.normal(size=(20, 3))
+    s, wxyz, t = similarity_in_display(scale, rotation, translation)
+    expected = optical_to_display(scale * points @ rotation.T + translation)
+    got = s * optical_to_display(points) @ vtf.SO3(wxyz).as_matrix().T + t
+    np.testing.assert_allclose(got, expected, atol=1e-9)
+
+
+def test_a_stamp_going_back_starts_a_new_run_and_an_equal_stamp_replaces_the_newest_point() -> None:
+    store = TrajectoryStore()
+    for k in range(5):
+        store.add_estimate(k * SEC, (float(k), 0.0, 0.0))
+    first = store.read_estimate(0)
+    assert len(first.positions) == 5
+    store.add_estimate(4 * SEC, (9.0, 0.0, 0.0))  # same frame, estimated again
+    again = store.read_estimate(0)
+    assert again.generation == first.generation and len(again.positions) == 5
+    assert again.positions[-1, 0] == 9.0
+    store.add_estimate(1 * SEC, (0.5, 0.0, 0.0))  # the source restarted
+    restarted = store.read_estimate(0)
+    assert restarted.generation != first.generation
+    np.testing.assert_array_equal(restarted.positions, [[0.5, 0.0, 0.0]])
+
+
+def test_estimates_pair_with_ground_truth_by_stamp_whatever_arrives_first() -> None:
+    store = TrajectoryStore()
+    store.add_estimate(2 * SEC, (2.0, 0.0, 0.0))  # before its ground truth
+    for k in range(4):
+        store.add_ground_truth(k * SEC, (float(k), 0.0, 1.0), (0.0, 0.0, 0.0, 1.0))
+    store.add_estimate(3 * SEC, (3.0, 0.0, 0.0))
+    store.add_estimate(7 * SEC, (7.0, 0.0, 0.0))  # a stamp with no ground truth
+    pairs = store.pairs()
+    np.testing.assert_array_equal(pairs.frames, [2, 3])
+    np.testing.assert_array_equal(pairs.ground_truth, [[2.0, 0.0, 1.0], [3.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(pairs.estimate, [[2.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
+
+
+def test_tum_export_reads_back_with_evo(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from evo.tools import file_interface
+
+    store = TrajectoryStore()
+    stamps = [1_317_384_506 * SEC + 40_000_001, 1_317_384_506 * SEC + 143_000_000]
+    store.add_ground_truth(stamps[0], (0.0, -0.5, 1.25), (0.0, 0.0, 0.0, 1.0))
+    store.add_ground_truth(stamps[1], (0.1, -0.5, 2.5), (0.0, 0.7071068, 0.0, 0.7071068))
+    path = tmp_path / "groundtruth.tum"
+    path.write_text(store.ground_truth_tum())
+    assert path.read_text().splitlines()[0].startswith("1317384506.040000001 0 -0.5 1.25 0 0 0 1")
+    trajectory = file_interface.read_tum_trajectory_file(str(path))
+    np.testing.assert_allclose(trajectory.timestamps, [s / SEC for s in stamps])
+    np.testing.assert_allclose(trajectory.positions_xyz[1], [0.1, -0.5, 2.5])
+    np.testing.assert_allclose(trajectory.orientations_quat_wxyz[1], [0.7071068, 0.0, 0.7071068, 0.0])
+
+
+@pytest.fixture(scope="module")
+def server():  # type: ignore[no-untyped-def]
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield server
+    server.stop()
+
+
+def _sent_segments(line: Polyline) -> list[np.ndarray]:
+    return [np.asarray(chunk.points) for chunk in line._chunks]
+
+
+def test_a_polyline_is_chunked_and_only_its_open_chunk_is_sent_again(server) -> None:  # type: ignore[no-untyped-def]
+    store = TrajectoryStore()
+    line = Polyline(server.scene, "/test/chunked", (255, 0, 0))
+    rng = np.random.default_rng(0)
+    points = np.cumsum(rng.normal(size=(1001, 3)), axis=0)
+    sent_per_update = []
+    before = None
+    for k, p in enumerate(points):
+        store.add_estimate(k * SEC, tuple(p))
+        if k % 7 == 0 or k == len(points) - 1:  # a viewer tick sees several new points at once
+            line.update(store.read_estimate(line.next_read_start()))
+            chunks = _sent_segments(line)
+            if before is not None:
+                changed = [
+                    len(c) for i, c in enumerate(chunks) if i >= len(before) or not np.array_equal(c, before[i])
+                ]
+                sent_per_update.append(sum(changed))
+            before = chunks
+    assert line.count == 1001
+    assert line.chunk_count == 1000 // CHUNK_SEGMENTS  # O(frames / N) scene nodes
+    assert max(sent_per_update) <= CHUNK_SEGMENTS + 7
+    segments = np.concatenate(_sent_segments(line))
+    expected = optical_to_display(points)
+    np.testing.assert_allclose(segments[:, 0], expected[:-1], rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(segments[:, 1], expected[1:], rtol=1e-6, atol=1e-4)
+    # The newest point estimated again moves the end of the line.
+    store.add_estimate(1000 * SEC, (0.0, 0.0, 0.0))
+    line.update(store.read_estimate(line.next_read_start()))
+    np.testing.assert_allclose(_sent_segments(line)[-1][-1, 1], [0.0, 0.0, 0.0])
+    # A new run clears the old chunks.
+    store.add_estimate(0, (1.0, 2.0, 3.0))
+    line.update(store.read_estimate(line.next_read_start()))
+    line.update(store.read_estimate(line.next_read_start()))
+    assert line.count == 1 and line.chunk_count == 0
+    line.clear()
+
+
+def test_the_scene_follows_the_current_pose_and_aligns_the_estimate(server) -> None:  # type: ignore[no-untyped-def]
+    store = TrajectoryStore()
+    scene = TrajectoryScene(server)
+    for k in range(10):
+        store.add_ground_truth(k * SEC, (0.0, 0.0, float(k)), (0.0, 0.0, 0.0, 1.0))
+        store.add_estimate(k * SEC, (0.0, 0.0, 0.5 * k))
+    scene.update(store.read_ground_truth(0), store.read_estimate(0), store.latest_ground_truth_pose())
+    np.testing.assert_allclose(scene.world_offset, [-9.0, 0.0, 0.0])  # current pose at the origin
+    scene.set_alignment((2.0, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)))
+    chunk = scene.estimate._chunks[0]
+    assert chunk.scale == 2.0
+    scene.follow = False
+    store.add_ground_truth(10 * SEC, (0.0, 0.0, 10.0), (0.0, 0.0, 0.0, 1.0))
+    scene.update(store.read_ground_truth(scene.ground_truth.next_read_start()),
+                 store.read_estimate(scene.estimate.next_read_start()), store.latest_ground_truth_pose())
+    np.testing.assert_allclose(scene.world_offset, [-9.0, 0.0, 0.0])  # frozen while not following
+    scene.clear()
+
+
+def test_errors_after_the_sim3_fit_vanish_for_a_scaled_rotated_estimate() -> None:
+    from visual_odom.viewer._viewer import _fit
+
+    rng = np.random.default_rng(1)
+    truth = np.cumsum(rng.normal(size=(50, 3)), axis=0)
+    rotation = vtf.SO3.exp(np.array([0.1, -0.4, 0.2])).as_matrix()
+    estimate = (truth - 3.0) @ rotation / 4.0  # up to scale, turned, shifted
+    store = TrajectoryStore()
+    for k in range(50):
+        store.add_ground_truth(k * SEC, tuple(truth[k]), (0.0, 0.0, 0.0, 1.0))
+        store.add_estimate(k * SEC, tuple(estimate[k]))
+    pairs = store.pairs()
+    fit = _fit(pairs)
+    assert fit is not None
+    errors = errors_of(pairs, (fit.scale, fit.rotation, fit.translation))
+    assert errors.aligned is not None and float(errors.aligned.max()) < 1e-6
+    assert float(errors.raw.mean()) > 1.0
+    text = metrics_markdown(True, 50, errors)
+    assert f"{np.sqrt(np.mean(errors.raw**2)):.3f} m" in text
+    assert ate_sim3_rmse_m(estimate, truth) < 1e-6
+    assert _fit(store.pairs()._replace(frames=pairs.frames[:2])) is None
+
+
+def test_without_ground_truth_the_errors_panel_says_so() -> None:
+    empty = errors_of(TrajectoryStore().pairs(), None)
+    assert metrics_markdown(False, 0, empty) == "**Errors** this source has no ground truth"
+    assert "no estimate paired" in metrics_markdown(True, 10, empty)
+
+
+def test_status_texts() -> None:
+    status = SourceStatus("bag kitti", "bag", 42, 100, 9.96, 1.0, False, True, False, True)
+    text = source_markdown(status, Rates(loop_hz=49.5, estimate_hz=None))
+    assert "Frame 42 of 100" in text and "playing" in text and "looping" in text
+    assert "Source 10.0 Hz" in text and "Student loop 49.5 Hz" in text and "Estimates –" in text
+    assert progress_percent(status) == 42.0
+    live = status._replace(kind="live", frame_count=None, paused=True)
+    assert "of" not in source_markdown(live, Rates(None, None)).split("\n")[1]
+    assert progress_percent(live) is None
+    assert "exited with code 3" in student_markdown(StudentStatus("exited", 3, "/x/my.py"))
+    assert "crashed (code 1)" in student_markdown(StudentStatus("crashed", 1, "/x/my.py"))
+    assert "running" in student_markdown(StudentStatus("running", None, "/x/my.py"))
+
+
+def test_the_console_keeps_the_last_lines_escaped(server) -> None:  # type: ignore[no-untyped-def]
+    console = ConsolePanel(server.gui, max_lines=3)
+    for line in ["one", "two", "<b>three</b>", "Traceback (most recent call last):\n"]:
+        console.add_line(line)
+    assert console.lines() == ["two", "<b>three</b>", "Traceback (most recent call last):"]
+    console.flush()
+    assert "&lt;b&gt;three&lt;/b&gt;" in console._html.content and "one" not in console._html.content
+
+
+def test_uploaded_names_are_sanitised_and_stored_privately() -> None:
+    assert sanitized_filename("../../etc/passwd") == "passwd"
+    assert sanitized_filename("C:\\videos\\My Drive (1).MP4") == "My_Drive_1.mp4"
+    assert sanitized_filename(".hidden.mkv") == "hidden.mkv"
+    assert sanitized_filename("ünïcode vidéo.mov") == "n_code_vid_o.mov"
+    folder = UploadFolder()
+    try:
+        assert stat.S_IMODE(folder.path.stat().st_mode) == 0o700
+        first = folder.store("../clip.mp4", b"abc")
+        second = folder.store("clip.mp4", b"def")
+        assert first.parent == folder.path and first.name == "clip.mp4" and second.name == "clip-1.mp4"
+        assert stat.S_IMODE(first.stat().st_mode) == 0o600 and second.read_bytes() == b"def"
+    finally:
+        folder.close()
+    assert not folder.path.exists()
+
+
+def test_uploads_are_refused_with_a_reason() -> None:
+    assert upload_problem("clip.MOV", 10, 100) is None
+    assert "not a video" in upload_problem("notes.txt", 10, 100)  # type: ignore[operator]
+    assert "over the 1 MB limit" in upload_problem("big.mp4", 3 * 2**20, 2**20)  # type: ignore[operator]
+    assert "empty" in upload_problem("none.mp4", 0, 100)  # type: ignore[operator]
