@@ -260,3 +260,50 @@ def test_video_without_calibration_gets_estimated_intrinsics(video_file: Path, t
     k = np.array(json.loads((tmp_path / "k.json").read_text()))
     assert k[0, 2] == pytest.approx(1239 / 2) and k[1, 2] == pytest.approx(375 / 2)
     assert k[0, 0] == pytest.approx(1240 / (2 * np.tan(np.radians(30))), rel=1e-6) and k[0, 0] == k[1, 1]
+
+
+LOGGING_STUDENT = """
+import time, WebGUI
+log, last = open("frames.txt", "w", buffering=1), -1
+while True:
+    image = WebGUI.getImage()
+    if image is not None and WebGUI.getFrameIndex() != last:
+        last = WebGUI.getFrameIndex()
+        log.write(f"{round(WebGUI.getImageStamp() * 1e9)}\\n")
+        time.sleep(0.02)  # some work: frames that do not wait for it get skipped
+        WebGUI.showEstimatedPoint([0, 0, 0])
+"""
+
+
+def _logged_stamps(path: Path) -> list[int]:
+    return [int(line) for line in path.read_text().split()] if path.exists() else []
+
+
+def test_lockstep_holds_every_frame_on_every_pass_of_a_loop(kitti_bag: Path, tmp_path: Path) -> None:
+    from conftest import start_cli, stop_cli, wait_until
+
+    student = tmp_path / "logger.py"
+    student.write_text(LOGGING_STUDENT)
+    runner = start_cli("run", student, "--bag", kitti_bag, "--lockstep", "--loop", "--no-gui")
+    try:
+        assert wait_until(lambda: len(_logged_stamps(tmp_path / "frames.txt")) >= 50, timeout=60)
+    finally:
+        stop_cli(runner)
+    stamps = _logged_stamps(tmp_path / "frames.txt")
+    one_pass = sorted(set(stamps))
+    assert len(one_pass) == 20
+    assert stamps == (one_pass * 5)[: len(stamps)]  # no frame skipped on the second and third pass
+
+
+def test_a_killed_runtime_leaves_no_student_behind(kitti_bag: Path, tmp_path: Path) -> None:
+    from conftest import start_cli, wait_until
+
+    student = tmp_path / "orphan.py"
+    student.write_text(LOGGING_STUDENT)
+    runner = start_cli("run", student, "--bag", kitti_bag, "--loop", "--no-gui")
+    try:
+        assert wait_until(lambda: len(set(_processes_running(student)) - {runner.pid}) == 1, timeout=30)
+    finally:
+        runner.kill()  # SIGKILL: no chance to clean up
+        runner.communicate(timeout=30)
+    assert wait_until(lambda: not _processes_running(student), timeout=10)

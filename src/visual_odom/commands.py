@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import threading
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -120,7 +119,8 @@ def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
         log.info("end of input: %s", runtime.source_status().name)
         if keep_serving:
             log.info("the viewer keeps serving (restart the source there); Ctrl-C stops")
-            threading.Event().wait()
+            while True:
+                time.sleep(3600)  # a sleep, unlike a lock wait, is cut short by Ctrl-C and SIGTERM
         return 0
     except KeyboardInterrupt:
         log.info("interrupted; stopping")

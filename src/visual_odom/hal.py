@@ -172,7 +172,9 @@ class HalClient:
             return self._camera_matrix.copy()  # type: ignore[union-attr]
 
     def show_image(self, image: object) -> None:
-        self._debug_pub.publish(encode_image(as_display_image(image), self._stamp_ns(), topics.CAMERA_FRAME_ID))
+        display = as_display_image(image)
+        if self._debug_pub.get_subscription_count():  # 1.4 MB nobody would read: skip it
+            self._debug_pub.publish(encode_image(display, self._stamp_ns(), topics.CAMERA_FRAME_ID))
 
     def show_estimated_point(self, point: Sequence[float]) -> None:
         x, y, z = as_point(point)

@@ -25,7 +25,8 @@ class Recorder:
         self.processing_ms: list[float] = []
         """What the HAL measured per estimate (getImage() to showEstimatedPoint), ms."""
         self.estimated_at: dict[int, float] = {}
-        """``time.monotonic()`` at which the first estimate of each stamp came in."""
+        """``time.monotonic()`` at which the first estimate of each stamp came in, since that
+        frame last went out."""
         self.frames_published = 0
         self.lockstep_timeouts = 0
         """Frames that lockstep let go without an estimate (the timeout ran out)."""
@@ -39,10 +40,15 @@ class Recorder:
             self._frame_stamps.add(stamp_ns)
             self.last_frame_stamp = stamp_ns
             self.published_at[stamp_ns] = time.monotonic()
+            self.estimated_at.pop(stamp_ns, None)  # a looped source sends the stamp again
 
     def add_ground_truth(self, position: StampedPosition) -> None:
         with self._lock:
             self.ground_truth[position.stamp_ns] = position
+
+    def has_estimate_since_sent(self, stamp_ns: int) -> bool:
+        with self._lock:
+            return stamp_ns in self.estimated_at
 
     def add_estimate(self, position: StampedPosition) -> None:
         with self._lock:

@@ -213,7 +213,7 @@ class Runtime:
         """``arrived``, ``no student`` (ours is gone) or ``timeout``."""
         deadline = time.monotonic() + timeout_s
         with self._estimate_arrived:
-            while stamp_ns not in self.recorder.estimates:
+            while not self.recorder.has_estimate_since_sent(stamp_ns):
                 if not self._student_may_answer():
                     return "no student"
                 remaining = deadline - time.monotonic()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -66,6 +67,7 @@ class StudentProcess:
                 text=True,
                 bufsize=1,
                 start_new_session=True,  # its own process group: stopped as a whole, no orphans
+                preexec_fn=_end_with_parent,
             )
             threading.Thread(target=self._pump, args=(self._process,), name="student-output", daemon=True).start()
 
@@ -108,6 +110,13 @@ class StudentProcess:
             return StudentStatus("running", None, str(self.path))
         state = "exited" if code == 0 or self._stopping else "crashed"
         return StudentStatus(state, code, str(self.path))
+
+
+def _end_with_parent() -> None:
+    """In the child, before the student's file runs: SIGTERM when the runtime dies, even by
+    SIGKILL, so no student process outlives it (Linux's PR_SET_PDEATHSIG)."""
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def _signal_group(process: subprocess.Popen[str], signum: int) -> None:
