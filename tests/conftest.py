@@ -102,3 +102,24 @@ def wait_until(predicate, timeout: float = 20.0) -> bool:  # type: ignore[no-unt
             return True
         time.sleep(0.05)
     return bool(predicate())
+
+
+CHROMIUM = "/usr/bin/chromium"
+"""Debian's browser; `make test` installs it. Never a downloaded one."""
+CHROMIUM_ARGS = [
+    "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run",
+]
+
+
+@pytest.fixture(scope="module")
+def browser():  # type: ignore[no-untyped-def]
+    """Headless Debian chromium driven by playwright, one per test module."""
+    from playwright.sync_api import sync_playwright
+
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.fail(f"{CHROMIUM} is missing: run `make test` (it installs it) or `apt-get install chromium`")
+    with sync_playwright() as playwright:
+        launched = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield launched
+        launched.close()

@@ -18,6 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from playwright.sync_api import expect
 
 from visual_odom.bagtools import kitti_to_bag
 
@@ -26,17 +27,12 @@ TEMPLATE = REPO / "exercises" / "visual_odom" / "template.py"
 KITTI_FIXTURE = REPO / "fixtures" / "kitti00_100f"
 VIDEO_FIXTURE = REPO / "fixtures" / "kitti00_40f.mp4"
 BAG_FRAMES = 30
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run",
-]
 URL_LINE = re.compile(r"visual-odom viewer: (http://\S+)")
 TIMEOUT_MS = 20_000
+expect.set_options(timeout=TIMEOUT_MS)
 PANEL_IMAGES = 'img[src^="blob:"]'
 """The Input and Debug panels, in that order (viser shows a GUI image as a blob URL)."""
 
-pytestmark = pytest.mark.skipif(not os.access(CHROMIUM, os.X_OK), reason=f"{CHROMIUM} missing: apt-get install chromium")
 
 
 def free_port() -> int:
@@ -95,15 +91,6 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Cli, str
         assert code in (0, 130, -15), "".join(cli.output)
 
 
-@pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
-    from playwright.sync_api import expect, sync_playwright
-
-    expect.set_options(timeout=TIMEOUT_MS)
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 @pytest.fixture
