@@ -110,7 +110,8 @@ def run(
 
 
 def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
-    """Until the input ends (serving a viewer: then until Ctrl-C). 130 when interrupted."""
+    """Until the input ends (serving a viewer: until Ctrl-C, its normal end, exit 0).
+    130 when a headless run is interrupted."""
     try:
         runtime.start()
         while not runtime.playback.finished.wait(timeout=0.5):
@@ -124,7 +125,7 @@ def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
         return 0
     except KeyboardInterrupt:
         log.info("interrupted; stopping")
-        return 130
+        return 0 if keep_serving else 130
 
 
 REPO = Path(__file__).resolve().parents[2]
