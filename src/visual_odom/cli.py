@@ -31,7 +31,10 @@ def _add_viewer_options(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="visual-odom", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="visual-odom",
+        description="Runtime, web viewer, bag tools and reference solution of the Visual 3D Odometry exercise.",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("info", help="topics, types, counts, duration and recorded QoS of a bag")
