@@ -142,8 +142,9 @@ def test_video_source_runs_the_template(video_file: Path, tmp_path: Path) -> Non
         (lambda t, bag: ["run", TEMPLATES / "template.py", "--video", t / "bad.py"], "no video frames|cannot open"),
         (lambda t, bag: ["run", TEMPLATES / "template.py", "--video", t / "empty.mp4"], "no video frames|cannot open"),
         (lambda t, bag: ["run", TEMPLATES / "template.py", "--bag", bag, "--calib", t / "bad.py"], "P0|calib"),
+        (lambda t, bag: ["run", TEMPLATES / "template.py", "--bag", bag, "--rate", "0"], "rate must be positive"),
     ],
-    ids=["missing-file", "syntax-error", "missing-bag", "not-a-video", "empty-video", "bad-calib"],
+    ids=["missing-file", "syntax-error", "missing-bag", "not-a-video", "empty-video", "bad-calib", "zero-rate"],
 )
 def test_bad_input_is_one_line_and_exit_1(make_args, message: str, kitti_bag: Path, tmp_path: Path) -> None:
     import re

@@ -116,6 +116,8 @@ def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
         runtime.start()
         while not runtime.playback.finished.wait(timeout=0.5):
             pass
+        if runtime.playback.error is not None and not keep_serving:
+            raise runtime.playback.error  # the viewer keeps serving: another source can be picked
         runtime.wait_for_estimate_of_last_frame(END_OF_INPUT_GRACE_S)
         log.info("end of input: %s", runtime.source_status().name)
         if keep_serving:

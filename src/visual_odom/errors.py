@@ -24,6 +24,10 @@ class ImageEncodingError(VisualOdomError):
     """An image message has an encoding or layout this project cannot decode."""
 
 
+class HalError(VisualOdomError):
+    """The HAL cannot answer: the runtime is not running or has not published what is asked."""
+
+
 class StudentCodeError(VisualOdomError):
     """The student's file is missing or cannot be compiled."""
 

@@ -27,6 +27,7 @@ from std_msgs.msg import Float32
 from . import topics
 from .calibration import intrinsics_from_camera_info
 from .dds import configure_middleware
+from .errors import HalError
 from .images import decode_image, encode_image
 from .trajectory_files import quat_xyzw_from_rotation
 from .types import ns_to_stamp, stamp_to_ns
@@ -165,7 +166,7 @@ class HalClient:
     def camera_matrix(self) -> np.ndarray:
         with self._lock:
             if not self._lock.wait_for(lambda: self._camera_matrix is not None, timeout=_CAMERA_INFO_WAIT_S):
-                raise RuntimeError(
+                raise HalError(
                     f"no camera intrinsics on {topics.CAMERA_INFO.name}: start your file with "
                     "`visual-odom run` (or run `visual-odom serve`) so the runtime publishes them"
                 )

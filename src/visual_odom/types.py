@@ -18,7 +18,7 @@ class Frame(NamedTuple):
     stamp_ns: int
     """Header stamp of the frame, nanoseconds."""
     image: np.ndarray
-    """H×W (mono) or H×W×3 (BGR) uint8, never rescaled."""
+    """H×W×3 BGR uint8 (mono sources converted), never rescaled."""
 
 
 class StampedPosition(NamedTuple):

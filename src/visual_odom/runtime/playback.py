@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
 
+from ..errors import VisualOdomError
 from ..sources import FrameSource, SourceItem
 from ..types import Frame
+
+
+log = logging.getLogger(__name__)
+
+
+def _check_rate(rate: float) -> None:
+    if not rate > 0:
+        raise VisualOdomError(f"the playback rate must be positive, got {rate}; try --rate 1")
 
 
 class Playback:
@@ -22,8 +32,7 @@ class Playback:
         loop: bool = False,
         gate: Callable[[Frame], None] | None = None,
     ) -> None:
-        if rate <= 0:
-            raise ValueError(f"playback rate must be positive, got {rate}")
+        _check_rate(rate)
         self.source = source
         self._emit = emit
         self._gate = gate
@@ -31,6 +40,8 @@ class Playback:
         self.loop = loop
         self.paused = False
         self.finished = threading.Event()
+        self.error: VisualOdomError | None = None
+        """Why the last pass ended early (a bag that cannot be read on, say); ``finished`` is set."""
         self.frames_emitted = 0
         self._measured_rate_hz = 0.0
         self._last_frame_time: float | None = None
@@ -56,8 +67,7 @@ class Playback:
         self._change(paused=False)
 
     def set_rate(self, rate: float) -> None:
-        if rate <= 0:
-            raise ValueError(f"playback rate must be positive, got {rate}")
+        _check_rate(rate)
         self._change(rate=rate)
 
     def set_loop(self, loop: bool) -> None:
@@ -72,13 +82,19 @@ class Playback:
             self.finished.clear()
             self._wake.notify_all()
 
-    def stop(self) -> None:
+    def stop(self, join: bool = True) -> None:
+        """End the walk; ``join=False`` returns at once (close a blocking source, then ``stop()``)."""
         with self._wake:
             self._stopped = True
             self._generation += 1
             self._wake.notify_all()
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+        if join and self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=10)
+
+    @property
+    def generation(self) -> int:
+        """Changes whenever the current pass is abandoned (restart, switch, stop)."""
+        return self._generation
 
     @property
     def rate_hz(self) -> float:
@@ -89,15 +105,24 @@ class Playback:
         while not self._stopped:
             with self._wake:
                 generation, source = self._generation, self.source
+                self.error = None
             self.frames_emitted = 0
-            completed = self._walk(source, generation)
+            try:
+                completed = self._walk(source, generation)
+            except VisualOdomError as err:
+                if self._stopped:  # the source was closed under us: that is the stop
+                    return
+                log.error("%s: %s", source.name, err)
+                self.error, completed = err, True
             with self._wake:
                 if self._stopped:
                     return
-                if completed and not self.loop:
+                if completed and (not self.loop or self.error is not None):
                     self.finished.set()
                     # wait for a restart (or a change to loop) instead of ending the thread
-                    self._wake.wait_for(lambda: self._generation != generation or self.loop or self._stopped)
+                    self._wake.wait_for(
+                        lambda: self._generation != generation or (self.loop and self.error is None) or self._stopped
+                    )
                     if self._generation == generation and self.loop:
                         self.finished.clear()
 

@@ -145,11 +145,12 @@ class Runtime:
         return False
 
     def close(self) -> None:
+        self.playback.stop(join=False)
+        for source in self._sources.values():  # unblocks a live source waiting for frames
+            source.close()
         self.playback.stop()
         if self.student is not None:
             self.student.stop()
-        for source in self._sources.values():
-            source.close()
         self.executor.shutdown(timeout_sec=2)
         self.node.destroy_node()
         if self.context.ok():
@@ -210,12 +211,16 @@ class Runtime:
             self._wait_for_estimate_of(self.recorder.last_frame_stamp, timeout_s)
 
     def _wait_for_estimate_of(self, stamp_ns: int, timeout_s: float) -> str:
-        """``arrived``, ``no student`` (ours is gone) or ``timeout``."""
+        """``arrived``, ``no student`` (ours is gone), ``abandoned`` (the source restarted or
+        stopped) or ``timeout``."""
         deadline = time.monotonic() + timeout_s
+        generation = self.playback.generation
         with self._estimate_arrived:
             while not self.recorder.has_estimate_since_sent(stamp_ns):
                 if not self._student_may_answer():
                     return "no student"
+                if self.playback.generation != generation:
+                    return "abandoned"
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     return "timeout"
@@ -295,8 +300,6 @@ class Runtime:
 
     def use_video(self, path: Path) -> None:
         source = open_source(video=path)
-        if source is None:
-            source = open_source(live=True, node=self.node)
         self._add_source(source)
         self.switch_source(source.name)
 

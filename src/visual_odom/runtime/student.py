@@ -49,14 +49,14 @@ class StudentProcess:
         self._on_exit = on_exit
         self._process: subprocess.Popen[str] | None = None
         self._lock = threading.Lock()
-        self._stopping = False
+        self._stopped_by_us: set[int] = set()
+        """PIDs of the runs we stopped: their exit is no crash."""
         self.exited_at: float | None = None
         """``time.monotonic()`` of the last exit, while what it published may still be in flight."""
 
     def start(self) -> None:
         with self._lock:
             check_student_file(self.path)
-            self._stopping = False
             self.exited_at = None
             self._process = subprocess.Popen(
                 [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path), *self.args],
@@ -65,6 +65,7 @@ class StudentProcess:
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
                 text=True,
+                errors="replace",  # a stray non-UTF-8 byte must not stop the console
                 bufsize=1,
                 start_new_session=True,  # its own process group: stopped as a whole, no orphans
                 preexec_fn=_end_with_parent,
@@ -76,8 +77,10 @@ class StudentProcess:
         for line in process.stdout:
             self._on_line(line.rstrip("\n"))
         code = process.wait()
+        if process is not self._process:  # an earlier run, replaced by a restart
+            return
         self.exited_at = time.monotonic()
-        if self._on_exit is not None and not self._stopping:
+        if self._on_exit is not None and process.pid not in self._stopped_by_us:
             self._on_exit(code)
 
     def stop(self) -> None:
@@ -85,7 +88,7 @@ class StudentProcess:
             process = self._process
             if process is None or process.poll() is not None:
                 return
-            self._stopping = True  # an exit we caused is no crash
+            self._stopped_by_us.add(process.pid)
             _signal_group(process, signal.SIGTERM)
             try:
                 process.wait(timeout=_STOP_GRACE_S)
@@ -108,7 +111,7 @@ class StudentProcess:
         code = process.poll()
         if code is None:
             return StudentStatus("running", None, str(self.path))
-        state = "exited" if code == 0 or self._stopping else "crashed"
+        state = "exited" if code == 0 or process.pid in self._stopped_by_us else "crashed"
         return StudentStatus(state, code, str(self.path))
 
 

@@ -39,7 +39,7 @@ class LiveSource:
         ]
         self._node = node
 
-    def _put(self, item: SourceItem) -> None:
+    def _put(self, item: SourceItem | None) -> None:
         try:
             self._queue.put_nowait(item)
         except queue.Full:  # the consumer is behind: drop the oldest, keep the newest
@@ -71,6 +71,6 @@ class LiveSource:
             yield item
 
     def close(self) -> None:
-        self._queue.put(_STOP)
+        self._put(_STOP)
         for subscription in self._subscriptions:
             self._node.destroy_subscription(subscription)

@@ -19,10 +19,10 @@ import viser
 
 from ..errors import VisualOdomError
 from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
+from ..sources.video import VIDEO_SUFFIXES
 
 log = logging.getLogger(__name__)
 
-VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov")
 MAX_UPLOAD_BYTES = 512 * 1024 * 1024
 """Largest video the page accepts. Viser assembles an upload in memory (and its button keeps the
 newest one), so this bounds the viewer's memory too."""

@@ -27,7 +27,7 @@ R_DISPLAY_FROM_OPTICAL = np.array(
 )
 """Rotation taking optical-frame vectors (x right, y down, z forward) to the display frame."""
 
-WXYZ_DISPLAY_FROM_OPTICAL = vtf.SO3.from_matrix(R_DISPLAY_FROM_OPTICAL).wxyz
+SO3_DISPLAY_FROM_OPTICAL = vtf.SO3.from_matrix(R_DISPLAY_FROM_OPTICAL)
 """The same rotation as a viser quaternion (wxyz)."""
 
 
@@ -44,7 +44,7 @@ def camera_wxyz_in_display(quat_xyzw: tuple[float, float, float, float]) -> np.n
     result can be given to a frustum as is.
     """
     r_world_camera = vtf.SO3.from_quaternion_xyzw(np.asarray(quat_xyzw, dtype=np.float64))
-    return (vtf.SO3.from_matrix(R_DISPLAY_FROM_OPTICAL) @ r_world_camera).wxyz
+    return (SO3_DISPLAY_FROM_OPTICAL @ r_world_camera).wxyz
 
 
 def similarity_in_display(
