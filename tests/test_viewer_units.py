@@ -91,7 +91,7 @@ def test_tum_export_reads_back_with_evo(tmp_path) -> None:  # type: ignore[no-un
     store.add_ground_truth(stamps[1], (0.1, -0.5, 2.5), (0.0, 0.7071068, 0.0, 0.7071068))
     path = tmp_path / "groundtruth.tum"
     path.write_text(store.ground_truth_tum())
-    assert path.read_text().splitlines()[0].startswith("1317384506.040000001 0 -0.5 1.25 0 0 0 1")
+    assert path.read_text().splitlines()[0].startswith("1317384506.040000001 0.0 -0.5 1.25 0.0 0.0 0.0 1.0")
     trajectory = file_interface.read_tum_trajectory_file(str(path))
     np.testing.assert_allclose(trajectory.timestamps, [s / SEC for s in stamps])
     np.testing.assert_allclose(trajectory.positions_xyz[1], [0.1, -0.5, 2.5])

@@ -100,12 +100,17 @@ def read_tum(path: str | Path) -> list[StampedPosition]:
     return positions
 
 
+def format_tum(positions: Iterable[StampedPosition]) -> str:
+    """Stamped poses as TUM text (stamps in seconds with nanosecond digits), a line each."""
+    return "".join(
+        " ".join([_format_stamp(p.stamp_ns), *(repr(float(v)) for v in (*p.xyz, *p.quat_xyzw))]) + "\n"
+        for p in positions
+    )
+
+
 def write_tum(path: str | Path, positions: Iterable[StampedPosition]) -> None:
-    """Write stamped poses as a TUM file (stamps in seconds with nanosecond digits)."""
-    lines = [
-        " ".join([_format_stamp(p.stamp_ns), *(repr(float(v)) for v in (*p.xyz, *p.quat_xyzw))]) for p in positions
-    ]
-    _write(Path(path), lines)
+    """Write stamped poses as a TUM file."""
+    _write(Path(path), format_tum(positions))
 
 
 def read_kitti(path: str | Path) -> np.ndarray:
@@ -133,11 +138,11 @@ def write_kitti(path: str | Path, poses: np.ndarray) -> None:
     poses = np.asarray(poses, np.float64)
     if poses.ndim != 3 or poses.shape[1:] not in ((4, 4), (3, 4)):
         raise TrajectoryFileError(f"KITTI poses are N×4×4 or N×3×4 arrays, not {poses.shape}")
-    _write(Path(path), [" ".join(f"{v:.9e}" for v in pose[:3].ravel()) for pose in poses])
+    _write(Path(path), "".join(" ".join(f"{v:.9e}" for v in pose[:3].ravel()) + "\n" for pose in poses))
 
 
-def _write(path: Path, lines: list[str]) -> None:
+def _write(path: Path, text: str) -> None:
     try:
-        path.write_text("".join(line + "\n" for line in lines), encoding="utf-8")
+        path.write_text(text, encoding="utf-8")
     except OSError as err:
         raise TrajectoryFileError(f"cannot write {path} ({err}): check the folder exists and is writable") from err

@@ -16,6 +16,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..trajectory_files import format_tum
+from ..types import StampedPosition
+
 _IDENTITY_XYZW = (0.0, 0.0, 0.0, 1.0)
 
 
@@ -72,11 +75,7 @@ class _Track:
         return TrackRead(self.generation, start, points)
 
     def tum(self) -> str:
-        return "".join(
-            f"{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d} "
-            f"{x:.9g} {y:.9g} {z:.9g} {qx:.9g} {qy:.9g} {qz:.9g} {qw:.9g}\n"
-            for stamp, (x, y, z), (qx, qy, qz, qw) in zip(self.stamps, self.positions, self.orientations)
-        )
+        return format_tum(map(StampedPosition, self.stamps, self.positions, self.orientations))
 
 
 class TrajectoryStore:
