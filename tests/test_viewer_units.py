@@ -179,7 +179,7 @@ def test_errors_after_the_sim3_fit_vanish_for_a_scaled_rotated_estimate() -> Non
     pairs = store.pairs()
     fit = _fit(pairs)
     assert fit is not None
-    errors = errors_of(pairs, (fit.scale, fit.rotation, fit.translation))
+    errors = errors_of(pairs, fit)
     assert errors.aligned is not None and float(errors.aligned.max()) < 1e-6
     assert float(errors.raw.mean()) > 1.0
     text = metrics_markdown(True, 50, errors)

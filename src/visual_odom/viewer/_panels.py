@@ -15,6 +15,7 @@ import numpy as np
 import viser
 import viser.uplot
 
+from ..metrics import Alignment
 from ..runtime.controls import SourceStatus, StudentStatus
 from ._trajectories import Pairs
 
@@ -88,13 +89,10 @@ class Errors(NamedTuple):
     """The same after the Sim(3) fit of the estimate to the ground truth; None if not fitted."""
 
 
-def errors_of(pairs: Pairs, fit: tuple[float, np.ndarray, np.ndarray] | None) -> Errors:
-    """Errors of ``pairs``; ``fit`` is ``(s, R, t)`` with ``ground truth ≈ s R estimate + t``."""
+def errors_of(pairs: Pairs, fit: Alignment | None) -> Errors:
+    """Errors of ``pairs``, raw and (with a fit of the estimate onto the ground truth) aligned."""
     raw = np.linalg.norm(pairs.estimate - pairs.ground_truth, axis=1)
-    aligned = None
-    if fit is not None:
-        s, r, t = fit
-        aligned = np.linalg.norm(s * pairs.estimate @ np.asarray(r).T + t - pairs.ground_truth, axis=1)
+    aligned = None if fit is None else np.linalg.norm(fit.apply(pairs.estimate) - pairs.ground_truth, axis=1)
     return Errors(pairs.frames, raw, aligned)
 
 

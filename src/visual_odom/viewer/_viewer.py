@@ -262,7 +262,7 @@ class Viewer:
     def _refresh_metrics(self) -> None:
         pairs = self._store.pairs()
         fit = _fit(pairs)
-        errors = errors_of(pairs, None if fit is None else (fit.scale, fit.rotation, fit.translation))
+        errors = errors_of(pairs, fit)
         gt_points, _ = self._store.counts()
         self._metrics.update(self._has_ground_truth, gt_points, errors)
         if self._align:
@@ -275,8 +275,7 @@ class Viewer:
     def errors(self) -> Errors:
         """The current errors of the paired frames (what the Status tab shows)."""
         pairs = self._store.pairs()
-        fit = _fit(pairs)
-        return errors_of(pairs, None if fit is None else (fit.scale, fit.rotation, fit.translation))
+        return errors_of(pairs, _fit(pairs))
 
     def trajectory_counts(self) -> tuple[int, int]:
         """(ground-truth points, estimated points) of the current runs."""
