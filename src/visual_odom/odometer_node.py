@@ -320,7 +320,8 @@ class MonoOdometer(Node):
             return
         if len(self._pending) >= PENDING_MAX:
             self._pending.popleft()
-            self._warn_once("dropping", f"dropping frames: still no camera info on {topics.CAMERA_INFO.name}")
+            waiting_for = f"camera info on {topics.CAMERA_INFO.name}" if self._intrinsics is None else f"ground truth on {topics.GT_POSE.name}"
+            self._warn_once("dropping", f"dropping frames: still waiting for {waiting_for}")
         self._pending.append(_Held(stamp_ns, image, time.monotonic()))
         if self._intrinsics is None:
             self._warn_once("no camera info", f"holding frames until camera info comes on {topics.CAMERA_INFO.name}")
