@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import atexit
+import fcntl
 import os
 import sys
+import time
 from pathlib import Path
 
 PROFILE_FILE = Path(__file__).with_name("fastdds_profile.xml")
@@ -22,6 +24,40 @@ def configure_middleware() -> None:
     )
     os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = profile
     os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = profile
+    remove_stale_shared_memory()
+
+
+SHM_DIR = Path("/dev/shm")
+_STALE_AFTER_S = 30.0
+
+
+def remove_stale_shared_memory() -> int:
+    """Delete the Fast DDS shared-memory files that processes gone without cleaning up (killed,
+    crashed) left behind: each holds its segment (16 MB) of RAM until removed. A file is stale when no process
+    holds the lock on its ``_el`` companion and it is older than a start-up; returns how many
+    segments were removed."""
+    removed = 0
+    now = time.time()
+    for lock_file in SHM_DIR.glob("fastrtps_*_el"):
+        try:
+            if now - lock_file.stat().st_mtime < _STALE_AFTER_S:
+                continue
+            fd = os.open(lock_file, os.O_RDWR)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # a live owner holds it
+        except OSError:
+            os.close(fd)
+            continue
+        try:
+            name = lock_file.name[: -len("_el")]
+            for stale in (SHM_DIR / name, lock_file, SHM_DIR / f"sem.{name}_mutex"):
+                stale.unlink(missing_ok=True)
+            removed += 1
+        finally:
+            os.close(fd)
+    return removed
 
 
 def exit_process(code: int) -> None:

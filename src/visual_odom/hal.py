@@ -86,7 +86,8 @@ class HalClient:
         """``time.perf_counter()`` when getImage() returned a new frame; cleared by its estimate."""
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(node)
-        threading.Thread(target=self._spin, name="webgui-hal", daemon=True).start()
+        self._spin_thread = threading.Thread(target=self._spin, name="webgui-hal", daemon=True)
+        self._spin_thread.start()
         atexit.register(self.close)
 
     def close(self) -> None:
@@ -99,8 +100,11 @@ class HalClient:
         except RCLError:  # a signal (Ctrl-C, SIGTERM) shut the context down: nothing to deliver
             pass
         self._executor.shutdown(timeout_sec=1.0)
+        self._spin_thread.join(timeout=1.0)  # it checks the context once more on its way out
         self._node.destroy_node()
-        self._context.try_shutdown()
+        for context in (self._context, rclpy.utilities.get_default_context()):
+            context.try_shutdown()
+            context.destroy()  # frees the DDS participant and its shared-memory segment
 
     def _spin(self) -> None:
         try:

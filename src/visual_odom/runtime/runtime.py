@@ -152,9 +152,11 @@ class Runtime:
         if self.student is not None:
             self.student.stop()
         self.executor.shutdown(timeout_sec=2)
+        if self._spin_thread.is_alive():
+            self._spin_thread.join(timeout=2)  # it checks the context once more on its way out
         self.node.destroy_node()
-        if self.context.ok():
-            rclpy.shutdown(context=self.context)
+        self.context.try_shutdown()
+        self.context.destroy()  # frees the DDS participant and its shared-memory segment
 
     # --- the bus
     def _add_source(self, source: FrameSource) -> None:
