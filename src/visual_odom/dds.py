@@ -33,7 +33,7 @@ _STALE_AFTER_S = 30.0
 
 def remove_stale_shared_memory() -> int:
     """Delete the Fast DDS shared-memory files that processes gone without cleaning up (killed,
-    crashed) left behind: each holds its segment (16 MB) of RAM until removed. A file is stale when no process
+    crashed) left behind: each holds its segment (32 MB) of RAM until removed. A file is stale when no process
     holds the lock on its ``_el`` companion and it is older than a start-up; returns how many
     segments were removed."""
     removed = 0

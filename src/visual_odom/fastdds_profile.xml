@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- visual_odom's Fast DDS profile: a shared-memory segment (16 MB) large enough for ten whole
-     1.4 MB frames, so frames between processes on this host are one memcpy; UDPv4 stays on so
+<!-- visual_odom's Fast DDS profile: a shared-memory segment (32 MB) large enough for the history of
+     several 1.4 MB frame writers, so frames between processes on this host are one memcpy; UDPv4 stays on so
      nodes on other hosts still connect. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -8,7 +8,7 @@
       <transport_descriptor>
         <transport_id>visual_odom_shm</transport_id>
         <type>SHM</type>
-        <segment_size>16777216</segment_size>
+        <segment_size>33554432</segment_size>
         <maxMessageSize>8388608</maxMessageSize>
       </transport_descriptor>
       <transport_descriptor>
