@@ -101,7 +101,8 @@ def _rmse(errors: np.ndarray) -> float:
 
 
 def metrics_markdown(has_ground_truth: bool, ground_truth_points: int, errors: Errors) -> str:
-    if not has_ground_truth and ground_truth_points == 0:
+    if not has_ground_truth and (ground_truth_points == 0 or len(errors.raw) == 0):
+        # (poses still in flight from the previous source pair with nothing: not this source's)
         return "**Errors** this source has no ground truth"
     if len(errors.raw) == 0:
         return "**Errors** no estimate paired with the ground truth yet"
