@@ -188,10 +188,6 @@ class Runtime:
             msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(first.stamp_ns)
             self._camera_info_pub.publish(msg)
 
-    @property
-    def intrinsics(self) -> CameraIntrinsics | None:
-        return self._intrinsics
-
     def _on_estimate(self, msg: object) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)  # type: ignore[attr-defined]
         p = msg.point  # type: ignore[attr-defined]
