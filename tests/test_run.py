@@ -76,6 +76,8 @@ import time
 deadline = time.monotonic() + 60
 while count < 20 and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=1.0)
+from rclpy.duration import Duration
+assert pub.wait_for_all_acked(Duration(seconds=10))  # a script that ends on its own flushes first
 node.destroy_node()
 rclpy.shutdown()
 """

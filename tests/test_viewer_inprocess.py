@@ -19,6 +19,7 @@ import rclpy
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
 from std_msgs.msg import Float32
 
 from visual_odom import topics
@@ -137,9 +138,12 @@ class Bus:
         )
         self.loop_rate = self.node.create_publisher(topics.LOOP_RATE.msg_type, topics.LOOP_RATE.name, topics.LOOP_RATE.qos)
 
-    def wait_for_viewer(self) -> None:
+    def wait_for_viewer(self, viewer_node: Node) -> None:
+        """Both sides matched: a BEST_EFFORT reader drops what comes before it knows the writer."""
         for publisher in (self.image, self.debug, self.gt, self.estimate, self.loop_rate):
             wait_for(lambda p=publisher: p.get_subscription_count() >= 1, what=f"a subscriber on {publisher.topic_name}")
+        for subscription in viewer_node.subscriptions:
+            wait_for(lambda s=subscription: s.get_publisher_count() >= 1, what=f"a publisher on {subscription.topic_name}")
 
     def publish_pose(self, stamp_ns: int, xyz: tuple[float, float, float]) -> None:
         msg = PoseStamped()
@@ -195,7 +199,7 @@ def bus() -> Iterator[Bus]:
 @pytest.fixture(scope="module")
 def shared_viewer(bus: Bus) -> Iterator[ViewerUnderTest]:
     under_test = ViewerUnderTest()
-    bus.wait_for_viewer()
+    bus.wait_for_viewer(under_test.node)
     yield under_test
     under_test.close()
 
