@@ -29,8 +29,8 @@ from .calibration import intrinsics_from_camera_info
 from .dds import configure_middleware
 from .errors import HalError
 from .images import decode_image, encode_image
-from .trajectory_files import quat_xyzw_from_rotation
-from .types import ns_to_stamp, stamp_to_ns
+from .messages import pose_message, pose_to_position
+from .types import ns_to_stamp
 
 _GT_KEPT = 2000
 _GT_WAIT_S = 0.2
@@ -120,10 +120,9 @@ class HalClient:
             self._lock.notify_all()
 
     def _on_pose(self, msg: object) -> None:
-        stamp_ns = stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)  # type: ignore[attr-defined]
-        p = msg.pose.position  # type: ignore[attr-defined]
+        truth = pose_to_position(msg)
         with self._lock:
-            self._ground_truth[stamp_ns] = (p.x, p.y, p.z)
+            self._ground_truth[truth.stamp_ns] = truth.xyz
             while len(self._ground_truth) > _GT_KEPT:
                 self._ground_truth.popitem(last=False)
             self._lock.notify_all()
@@ -194,11 +193,8 @@ class HalClient:
     def show_estimated_pose(self, pose: object) -> None:
         """Orientation first, on its own topic; then the point that pairs and paces the frame."""
         matrix = as_pose(pose)
-        msg = PoseStamped()
+        msg = PoseStamped(pose=pose_message(matrix))
         self._stamp(msg.header)
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in matrix[:3, 3])
-        o = msg.pose.orientation
-        o.x, o.y, o.z, o.w = quat_xyzw_from_rotation(matrix[:3, :3])
         self._pose_pub.publish(msg)
         self.show_estimated_point(matrix[:3, 3])
 

@@ -61,7 +61,7 @@ import rclpy.utilities
 from rclpy._rclpy_pybind11 import RCLError
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Pose, PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.context import Context
@@ -87,8 +87,9 @@ from .odometry import (
     ScalePolicy,
     UnitScale,
 )
-from .trajectory_files import quat_xyzw_from_rotation
-from .types import CameraIntrinsics, ns_to_stamp, stamp_to_ns
+from .messages import pose_message, pose_to_position
+from .trajectory_files import rotation_vector
+from .types import CameraIntrinsics, ns_to_stamp
 
 NODE_NAME = "mono_odometer"
 PROG = "visual-odom odometer"
@@ -340,12 +341,11 @@ class MonoOdometer(Node):
         self._drain()
 
     def _on_truth(self, msg: Any) -> None:
-        stamp_ns = stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
-        p = msg.pose.position
-        self._truth[stamp_ns] = (p.x, p.y, p.z)
+        truth = pose_to_position(msg)
+        self._truth[truth.stamp_ns] = truth.xyz
         while len(self._truth) > _TRUTH_KEPT:
             self._truth.popitem(last=False)
-        self._latest_truth_ns = stamp_ns  # the last to come, not the largest: a restarted bag goes back
+        self._latest_truth_ns = truth.stamp_ns  # the last to come, not the largest: a restarted bag goes back
         self._drain()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -439,7 +439,7 @@ class MonoOdometer(Node):
         dt = (stamp_ns - keyframe.stamp_ns) / 1e9
         delta = np.linalg.inv(keyframe.pose) @ pose
         linear = delta[:3, 3] / dt
-        angular = _rotation_vector(delta[:3, :3]) / dt
+        angular = rotation_vector(delta[:3, :3]) / dt
         twist.linear.x, twist.linear.y, twist.linear.z = (float(v) for v in linear)
         twist.angular.x, twist.angular.y, twist.angular.z = (float(v) for v in angular)
         return twist
@@ -463,7 +463,7 @@ class MonoOdometer(Node):
     def _publish(self, stamp_ns: int, motion: MotionEstimate, pose: np.ndarray, twist: Twist, processing_ms: float) -> None:
         sec, nanosec = ns_to_stamp(stamp_ns)
         stamp = Time(sec=sec, nanosec=nanosec)
-        pose_msg = _pose_message(pose)
+        pose_msg = pose_message(pose)
         s = self.settings
 
         odometry = Odometry()
@@ -516,23 +516,6 @@ class MonoOdometer(Node):
 
 def _flag(value: bool) -> str:
     return "true" if value else "false"
-
-
-def _rotation_vector(rotation: np.ndarray) -> np.ndarray:
-    """Axis times angle (radians) of a 3×3 rotation."""
-    angle = math.acos(max(-1.0, min(1.0, (float(np.trace(rotation)) - 1.0) / 2.0)))
-    if angle < 1e-12:
-        return np.zeros(3)
-    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]])
-    return axis / (2.0 * math.sin(angle)) * angle
-
-
-def _pose_message(pose: np.ndarray) -> Pose:
-    msg = Pose()
-    msg.position.x, msg.position.y, msg.position.z = (float(v) for v in pose[:3, 3])
-    o = msg.orientation
-    o.x, o.y, o.z, o.w = quat_xyzw_from_rotation(pose[:3, :3])
-    return msg
 
 
 # --- command line

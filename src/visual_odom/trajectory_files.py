@@ -31,13 +31,19 @@ def rotation_from_quat_xyzw(quat_xyzw: Sequence[float]) -> np.ndarray:
     )
 
 
-def quat_xyzw_from_rotation(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """Unit quaternion (x, y, z, w), w >= 0, of a 3×3 rotation matrix.
+def rotation_vector(rotation: np.ndarray) -> np.ndarray:
+    """Axis times angle (radians, 0 to π) of a 3×3 rotation matrix.
 
     ``cv2.Rodrigues`` first projects onto the nearest rotation: KITTI prints 7 digits, so its
     matrices are not exactly orthonormal.
     """
-    rvec = cv2.Rodrigues(np.ascontiguousarray(rotation, np.float64))[0].ravel()
+    rvec: np.ndarray = cv2.Rodrigues(np.ascontiguousarray(rotation, np.float64))[0].ravel()
+    return rvec
+
+
+def quat_xyzw_from_rotation(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w), w >= 0, of a 3×3 rotation matrix."""
+    rvec = rotation_vector(rotation)
     angle = float(np.linalg.norm(rvec))
     if angle == 0.0:
         return (0.0, 0.0, 0.0, 1.0)

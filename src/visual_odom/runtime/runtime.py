@@ -23,9 +23,9 @@ from .. import topics
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..dds import configure_middleware
 from ..images import encode_image
+from ..messages import point_to_position, pose_to_position
 from ..sources import FrameSource, SourceItem, open_source
-from ..sources.bag import pose_to_position
-from ..types import CameraIntrinsics, Frame, StampedPosition, ns_to_stamp, stamp_to_ns
+from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import SourceStatus, StudentStatus
 from .playback import Playback
 from .recorder import Recorder
@@ -189,9 +189,7 @@ class Runtime:
             self._camera_info_pub.publish(msg)
 
     def _on_estimate(self, msg: object) -> None:
-        stamp_ns = stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)  # type: ignore[attr-defined]
-        p = msg.point  # type: ignore[attr-defined]
-        self.recorder.add_estimate(StampedPosition(stamp_ns, (p.x, p.y, p.z)))
+        self.recorder.add_estimate(point_to_position(msg))
         with self._estimate_arrived:
             self._estimate_arrived.notify_all()
 

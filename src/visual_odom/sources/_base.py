@@ -1,13 +1,18 @@
-"""The interface every input source implements."""
+"""The interface every input source implements, and the image decoding the bus sources share."""
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator
 from typing import NamedTuple, Protocol
 
 from rclpy.qos import QoSProfile
 
-from ..types import CameraIntrinsics, Frame, StampedPosition
+from ..errors import ImageEncodingError
+from ..images import image_to_bgr
+from ..types import CameraIntrinsics, Frame, StampedPosition, stamp_to_ns
+
+log = logging.getLogger(__name__)
 
 
 class PassthroughTopic(NamedTuple):
@@ -45,3 +50,23 @@ class FrameSource(Protocol):
         ...
 
     def close(self) -> None: ...
+
+
+class ImageFrames:
+    """Image messages of one topic -> Frames; a bad encoding is logged once and its frames skipped."""
+
+    def __init__(self, topic_name: str) -> None:
+        self._topic_name = topic_name
+        self._reported = False
+
+    def frame(self, msg: object, index: int) -> Frame | None:
+        """Frame ``index`` of a rosbags ``sensor_msgs/msg/Image``; None when it cannot be decoded."""
+        try:
+            image = image_to_bgr(msg)
+        except ImageEncodingError as err:
+            if not self._reported:
+                log.error("%s: skipping frames: %s", self._topic_name, err)
+                self._reported = True
+            return None
+        stamp = msg.header.stamp  # type: ignore[attr-defined]
+        return Frame(index, stamp_to_ns(stamp.sec, stamp.nanosec), image)

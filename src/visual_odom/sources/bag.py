@@ -2,19 +2,15 @@
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Iterator
 from pathlib import Path
 
 from .. import topics
 from ..bagtools import BagReader
 from ..calibration import intrinsics_from_camera_info
-from ..errors import ImageEncodingError
-from ..images import image_to_bgr
-from ..types import CameraIntrinsics, Frame, StampedPosition, stamp_to_ns
-from ._base import PassthroughTopic, SourceItem
-
-log = logging.getLogger(__name__)
+from ..messages import pose_to_position
+from ..types import CameraIntrinsics
+from ._base import ImageFrames, PassthroughTopic, SourceItem
 
 
 class BagSource:
@@ -47,23 +43,16 @@ class BagSource:
 
     def items(self) -> Iterator[SourceItem]:
         index = 0
-        reported_bad_encoding = False
+        images = ImageFrames(topics.KITTI_IMAGE.name)
         for topic, log_ns, raw in self.reader.messages(start_ns=self.start_ns):
             offset_s = (log_ns - self.start_ns) / 1e9
             item = SourceItem(offset_s, passthrough=(topic.name, raw))
             if topic.name == topics.KITTI_IMAGE.name:
                 if index == self.max_frames:
                     return
-                msg = self.reader.deserialize(raw, topic.msgtype)
-                try:
-                    image = image_to_bgr(msg)
-                except ImageEncodingError as err:
-                    if not reported_bad_encoding:
-                        log.error("%s: skipping frames: %s", topic.name, err)
-                        reported_bad_encoding = True
-                else:
-                    stamp_ns = stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
-                    item = item._replace(frame=Frame(index, stamp_ns, image))
+                frame = images.frame(self.reader.deserialize(raw, topic.msgtype), index)
+                if frame is not None:
+                    item = item._replace(frame=frame)
                     index += 1
             elif topic.name == topics.GT_POSE.name:
                 item = item._replace(ground_truth=pose_to_position(self.reader.deserialize(raw, topic.msgtype)))
@@ -71,10 +60,3 @@ class BagSource:
 
     def close(self) -> None:
         self.reader.close()
-
-
-def pose_to_position(msg: object) -> StampedPosition:
-    """A PoseStamped (rclpy or rosbags) -> StampedPosition in the same frame."""
-    stamp, pose = msg.header.stamp, msg.pose  # type: ignore[attr-defined]
-    p, q = pose.position, pose.orientation
-    return StampedPosition(stamp_to_ns(stamp.sec, stamp.nanosec), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import logging
 import queue
 from collections.abc import Iterator
 
@@ -10,13 +9,11 @@ from rclpy.node import Node
 
 from .. import topics
 from ..calibration import intrinsics_from_camera_info
-from ..errors import ImageEncodingError
-from ..images import IMAGE_TYPE, TYPESTORE, image_to_bgr
-from ..types import CameraIntrinsics, Frame, stamp_to_ns
-from ._base import PassthroughTopic, SourceItem
-from .bag import pose_to_position
+from ..images import IMAGE_TYPE, TYPESTORE
+from ..messages import pose_to_position
+from ..types import CameraIntrinsics
+from ._base import ImageFrames, PassthroughTopic, SourceItem
 
-log = logging.getLogger(__name__)
 _STOP = None
 
 
@@ -31,7 +28,7 @@ class LiveSource:
         self.intrinsics: CameraIntrinsics | None = None
         self._queue: queue.Queue[SourceItem | None] = queue.Queue(maxsize=30)
         self._index = 0
-        self._reported_bad_encoding = False
+        self._images = ImageFrames(topics.KITTI_IMAGE.name)
         self._subscriptions = [
             node.create_subscription(topics.KITTI_IMAGE.msg_type, topics.KITTI_IMAGE.name, self._on_image, topics.KITTI_IMAGE.qos, raw=True),
             node.create_subscription(topics.GT_POSE.msg_type, topics.GT_POSE.name, self._on_pose, topics.GT_POSE.qos),
@@ -47,17 +44,10 @@ class LiveSource:
             self._queue.put_nowait(item)
 
     def _on_image(self, raw: bytes) -> None:
-        msg = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)
-        try:
-            image = image_to_bgr(msg)
-        except ImageEncodingError as err:
-            if not self._reported_bad_encoding:
-                log.error("%s: skipping frames: %s", topics.KITTI_IMAGE.name, err)
-                self._reported_bad_encoding = True
-            return
-        stamp_ns = stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
-        self._put(SourceItem(None, frame=Frame(self._index, stamp_ns, image)))
-        self._index += 1
+        frame = self._images.frame(TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE), self._index)
+        if frame is not None:
+            self._put(SourceItem(None, frame=frame))
+            self._index += 1
 
     def _on_pose(self, msg: object) -> None:
         self._put(SourceItem(None, ground_truth=pose_to_position(msg)))

@@ -26,7 +26,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from .. import topics
 from ..metrics import Alignment, umeyama_alignment
 from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
-from ..types import stamp_to_ns
+from ..messages import point_to_position, pose_to_position
 from ._controls import MAX_UPLOAD_BYTES, Controls
 from ._images import JPEG_QUALITY, ImagePanels, placeholder
 from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
@@ -155,14 +155,11 @@ class Viewer:
 
     # --- bus callbacks: store only
     def _on_ground_truth(self, msg: object) -> None:
-        stamp = msg.header.stamp  # type: ignore[attr-defined]
-        p, q = msg.pose.position, msg.pose.orientation  # type: ignore[attr-defined]
-        self._store.add_ground_truth(stamp_to_ns(stamp.sec, stamp.nanosec), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+        self._store.add_ground_truth(*pose_to_position(msg))
 
     def _on_estimate(self, msg: object) -> None:
-        stamp = msg.header.stamp  # type: ignore[attr-defined]
-        p = msg.point  # type: ignore[attr-defined]
-        self._store.add_estimate(stamp_to_ns(stamp.sec, stamp.nanosec), (p.x, p.y, p.z))
+        estimate = point_to_position(msg)
+        self._store.add_estimate(estimate.stamp_ns, estimate.xyz)
         now = time.monotonic()
         with self._rate_lock:
             self._estimate_times.append(now)
