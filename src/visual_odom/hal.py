@@ -62,7 +62,7 @@ class HalClient:
     """The state behind the HAL functions: newest frame, ground truth by stamp, intrinsics."""
 
     def __init__(self) -> None:
-        configure_middleware()
+        """After ``init_rclpy`` (importing the HAL), which configured the middleware."""
         self._context = Context()
         rclpy.init(context=self._context)
         self._node = rclpy.create_node("webgui_hal", context=self._context)

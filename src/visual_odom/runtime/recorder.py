@@ -16,7 +16,10 @@ class Recorder:
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._frame_stamps: set[int] = set()
+        self._clear()
+
+    def _clear(self) -> None:
+        """The state of a new recorder: what ``reset`` returns to."""
         self.last_frame_stamp: int | None = None
         self.published_at: dict[int, float] = {}
         """``time.monotonic()`` at which each frame went out, by stamp (for latency figures)."""
@@ -37,7 +40,6 @@ class Recorder:
     def add_frame(self, stamp_ns: int) -> None:
         with self._lock:
             self.frames_published += 1
-            self._frame_stamps.add(stamp_ns)
             self.last_frame_stamp = stamp_ns
             self.published_at[stamp_ns] = time.monotonic()
             self.estimated_at.pop(stamp_ns, None)  # a looped source sends the stamp again
@@ -58,17 +60,7 @@ class Recorder:
     def reset(self) -> None:
         """Forget everything: the source started over."""
         with self._lock:
-            self._frame_stamps.clear()
-            self.last_frame_stamp = None
-            self.published_at.clear()
-            self.estimated_at.clear()
-            self.orientations.clear()
-            self.processing_ms.clear()
-            self.frames_published = 0
-            self.lockstep_timeouts = 0
-            self.estimates.clear()
-            self.ground_truth.clear()
-            self._started = time.monotonic()
+            self._clear()
 
     def add_processing_time(self, ms: float) -> None:
         with self._lock:
@@ -111,7 +103,7 @@ class Recorder:
 
     def summary(self) -> dict[str, object]:
         with self._lock:
-            estimated = sum(1 for stamp in self.estimates if stamp in self._frame_stamps)
+            estimated = sum(1 for stamp in self.estimates if stamp in self.published_at)
             return {
                 "frames_published": self.frames_published,
                 "frames_with_estimate": estimated,

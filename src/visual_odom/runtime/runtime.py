@@ -16,7 +16,6 @@ from pathlib import Path
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo
 
 from .. import topics
@@ -245,7 +244,7 @@ class Runtime:
             message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
         else:
             message = f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
-        log.warning(message) if code else log.info(message)
+        log.log(logging.WARNING if code else logging.INFO, message)
         for listener in list(self._console_listeners):
             listener(f"[visual-odom] {message}")
 
@@ -275,9 +274,7 @@ class Runtime:
         self.playback.resume()
 
     def restart_source(self) -> None:
-        self.recorder.reset()
-        self._intrinsics = None
-        self.playback.restart()
+        self._start_over()
 
     def set_playback_rate(self, rate: float) -> None:
         self.playback.set_rate(rate)
@@ -289,7 +286,11 @@ class Runtime:
         return list(self._sources)
 
     def switch_source(self, name: str) -> None:
-        source = self._sources[name]
+        self._start_over(self._sources[name])
+
+    def _start_over(self, source: FrameSource | None = None) -> None:
+        """Play from the start (of ``source``, if given), with nothing recorded and the
+        intrinsics sent again."""
         self.recorder.reset()
         self._intrinsics = None
         self.playback.restart(source)
