@@ -6,7 +6,6 @@ check with OpenCV); everything else is the real thing: Fast DDS over loopback, v
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -22,6 +21,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float32
 
+from conftest import wait_until
 from visual_odom import topics
 from visual_odom.errors import VideoError
 from visual_odom.images import encode_image
@@ -36,11 +36,7 @@ UPLOAD_LIMIT = 64 * 1024
 
 def wait_for(predicate: Callable[[], object], timeout: float = 20.0, what: str = "condition") -> None:
     """Wait for state that no event announces (another node's callbacks), up to ``timeout``."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.02)
+    assert wait_until(predicate, timeout), f"timed out waiting for {what}"
 
 
 class FakeControls:
@@ -408,8 +404,6 @@ def test_a_bad_image_shows_why_on_its_panel(bus: Bus, under_test: ViewerUnderTes
 def test_a_tab_opened_later_gets_the_whole_trajectory_and_can_download_it(  # type: ignore[no-untyped-def]
     browser, bus: Bus, under_test: ViewerUnderTest, tmp_path: Path
 ) -> None:
-    from playwright.sync_api import expect
-
     viewer = under_test.viewer
     truth = kitti_truth(100)
     publish_run(bus, viewer, truth, truth + 0.5, start_ns=T0 + 400 * SEC)

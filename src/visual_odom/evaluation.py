@@ -33,7 +33,6 @@ METRIC_KEYS = (
 """The keys of ``visual-odom eval --json``, exactly."""
 
 
-
 def trajectory(positions: Sequence[StampedPosition], with_orientation: bool) -> np.ndarray:
     """N×4×4 poses, or N×3 positions when the orientations are not known (a HAL estimate is a
     point: the metrics then leave rotation errors out)."""
@@ -91,7 +90,7 @@ def write_report(out_dir: Path, estimated: Sequence[StampedPosition], truth: Seq
     out_dir.mkdir(parents=True, exist_ok=True)
     for name, positions in (("estimated", estimated), ("groundtruth", truth)):
         write_tum(out_dir / f"{name}.tum", positions)
-        write_kitti(out_dir / f"{name}.kitti", np.array([pose_of(p) for p in positions]).reshape(-1, 4, 4))
+        write_kitti(out_dir / f"{name}.kitti", trajectory(positions, with_orientation=True))
     cv2.imwrite(str(out_dir / "report.png"), report_image(estimated, truth))
 
 

@@ -80,6 +80,12 @@ def decode_image(raw: bytes) -> tuple[int, np.ndarray]:
     return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), image_to_bgr(msg)
 
 
+def header(stamp_ns: int, frame_id: str) -> object:
+    """A rosbags ``std_msgs/msg/Header``, for the messages this project serializes itself."""
+    sec, nanosec = ns_to_stamp(stamp_ns)
+    return _Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+
 def encode_image(image: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
     """A uint8 mono (H×W) or BGR (H×W×3) array -> raw CDR ``sensor_msgs/msg/Image``."""
     image = np.ascontiguousarray(image)
@@ -88,9 +94,8 @@ def encode_image(image: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
     else:
         encoding, channels = "bgr8", 3
     height, width = image.shape[:2]
-    sec, nanosec = ns_to_stamp(stamp_ns)
     msg = _Image(
-        header=_Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=frame_id),
+        header=header(stamp_ns, frame_id),
         height=height,
         width=width,
         encoding=encoding,

@@ -36,7 +36,6 @@ import sqlite3
 from contextlib import closing
 from io import StringIO
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -48,18 +47,12 @@ from ruamel.yaml import YAML
 from .. import topics
 from ..calibration import read_kitti_projection
 from ..errors import BagError, CalibrationError, KittiError
-from ..images import TYPESTORE, encode_image
+from ..images import TYPESTORE, encode_image, header
 from ..trajectory_files import quat_xyzw_from_rotation
-from ..types import ns_to_stamp
 from .reader import bag_qos
-
-if TYPE_CHECKING:
-    from rosbags.typesys.store import Msg
 
 HUMBLE_METADATA_VERSION = 5
 
-_Header = TYPESTORE.types["std_msgs/msg/Header"]
-_Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
 _CameraInfo = TYPESTORE.types["sensor_msgs/msg/CameraInfo"]
 _RegionOfInterest = TYPESTORE.types["sensor_msgs/msg/RegionOfInterest"]
 _PoseStamped = TYPESTORE.types["geometry_msgs/msg/PoseStamped"]
@@ -94,14 +87,9 @@ def read_kitti_times(path: str | Path) -> np.ndarray:
     return _read_table(Path(path), 1)[:, 0]
 
 
-def _header(stamp_ns: int, frame_id: str) -> Msg:
-    sec, nanosec = ns_to_stamp(stamp_ns)
-    return _Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
-
-
 def _camera_info(p0: np.ndarray, width: int, height: int, stamp_ns: int) -> bytes:
     msg = _CameraInfo(
-        header=_header(stamp_ns, topics.CAMERA_FRAME_ID),
+        header=header(stamp_ns, topics.CAMERA_FRAME_ID),
         height=height,
         width=width,
         distortion_model="plumb_bob",
@@ -120,7 +108,7 @@ def _pose(pose: np.ndarray, stamp_ns: int) -> bytes:
     x, y, z = (float(v) for v in pose[:, 3])
     qx, qy, qz, qw = quat_xyzw_from_rotation(pose[:, :3])
     msg = _PoseStamped(
-        header=_header(stamp_ns, topics.WORLD_FRAME_ID),
+        header=header(stamp_ns, topics.WORLD_FRAME_ID),
         pose=_Pose(position=_Point(x=x, y=y, z=z), orientation=_Quaternion(x=qx, y=qy, z=qz, w=qw)),
     )
     return bytes(TYPESTORE.serialize_cdr(msg, topics.GT_POSE.type_name))

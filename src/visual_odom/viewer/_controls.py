@@ -14,6 +14,7 @@ import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import viser
 
@@ -22,6 +23,7 @@ from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
 from ..sources.video import VIDEO_SUFFIXES
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 MAX_UPLOAD_BYTES = 512 * 1024 * 1024
 """Largest video the page accepts. Viser assembles an upload in memory (and its button keeps the
@@ -52,12 +54,9 @@ class UploadFolder:
 
     def store(self, name: str, content: bytes) -> Path:
         """Write ``content`` under a sanitised, unused version of ``name`` (mode 0600)."""
-        safe = sanitized_filename(name)
-        stem, dot, suffix = safe.rpartition(".")
-        if not dot:
-            stem, suffix = safe, ""
+        safe = Path(sanitized_filename(name))
         for n in range(1000):
-            candidate = self.path / (safe if n == 0 else f"{stem}-{n}{dot}{suffix}")
+            candidate = self.path / (safe.name if n == 0 else f"{safe.stem}-{n}{safe.suffix}")
             try:
                 fd = os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
             except FileExistsError:
@@ -119,7 +118,7 @@ class Controls:
         self._max_upload_bytes = max_upload_bytes
         self._uploads = UploadFolder()
         gui = server.gui
-        status = _safe(controls.source_status)
+        status = ask_runtime(controls.source_status)
 
         with gui.add_folder("Source"):
             self._playback = gui.add_button_group("Playback", ("Play", "Pause", "Restart"))
@@ -178,7 +177,7 @@ class Controls:
             self._stop_student.disabled = not running
 
     def _refresh_sources(self, status: SourceStatus | None) -> None:
-        names = tuple(_safe(self._controls.available_sources) or ())
+        names = tuple(ask_runtime(self._controls.available_sources) or ())
         current = status.name if status is not None else None
         options = names or ((current,) if current else (_NO_SOURCE,))
         if tuple(self._source.options) != options:
@@ -208,14 +207,14 @@ class Controls:
         if event.client is None:
             return
         name = event.target.value
-        status = _safe(self._controls.source_status)
+        status = ask_runtime(self._controls.source_status)
         if name == _NO_SOURCE or (status is not None and status.name == name):
             return
         if self._run(lambda: self._controls.switch_source(name), self._source_message,
                      f"Switching to {name} failed"):
             self._source_message.content = f"Playing **{name}**."
             self._on_source_changed()
-        self._refresh_sources(_safe(self._controls.source_status))
+        self._refresh_sources(ask_runtime(self._controls.source_status))
 
     def _uploaded(self, event: viser.GuiEvent) -> None:
         uploaded = event.target.value
@@ -228,20 +227,12 @@ class Controls:
         except OSError as err:
             self._source_message.content = f"Could not store **{uploaded.name}**: {err}"
             return
-        try:
-            self._controls.use_video(path)
-        except VisualOdomError as err:
+        if not self._run(lambda: self._controls.use_video(path), self._source_message, f"Could not play **{uploaded.name}**"):
             path.unlink(missing_ok=True)
-            self._source_message.content = f"Could not play **{uploaded.name}**: {_format_error(err)}"
-            return
-        except Exception as err:
-            path.unlink(missing_ok=True)
-            log.exception("use_video failed")
-            self._source_message.content = f"Could not play **{uploaded.name}**: {_format_error(err)}"
             return
         self._source_message.content = f"Playing uploaded **{path.name}**."
         self._on_source_changed()
-        self._refresh_sources(_safe(self._controls.source_status))
+        self._refresh_sources(ask_runtime(self._controls.source_status))
 
     def _restart_clicked(self, _: viser.GuiEvent) -> None:
         if self._run(self._controls.restart_student, self._student_message, "Restart failed"):
@@ -280,7 +271,7 @@ class Controls:
         self._uploads.close()
 
 
-def _safe(call: Callable[[], object]):  # type: ignore[no-untyped-def]
+def ask_runtime(call: Callable[[], T]) -> T | None:
     """``call()``, or None if the runtime cannot answer right now."""
     try:
         return call()

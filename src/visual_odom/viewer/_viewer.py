@@ -25,9 +25,9 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from .. import topics
 from ..metrics import Alignment, umeyama_alignment
-from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
+from ..runtime.controls import RuntimeControls
 from ..messages import point_to_position, pose_to_position
-from ._controls import MAX_UPLOAD_BYTES, Controls
+from ._controls import MAX_UPLOAD_BYTES, Controls, ask_runtime
 from ._images import JPEG_QUALITY, ImagePanels, placeholder
 from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
 from ._scene import TrajectoryScene
@@ -187,10 +187,8 @@ class Viewer:
     # --- page actions
     def _source_changed_from_page(self) -> None:
         self._store.reset()
-        try:
-            self._source_name = self._controls.source_status().name
-        except Exception:
-            self._source_name = None
+        source = ask_runtime(self._controls.source_status)
+        self._source_name = source.name if source is not None else None
 
     def _set_align(self, on: bool) -> None:
         self._align = on  # the refresh thread applies it: it alone draws the scene
@@ -236,18 +234,8 @@ class Viewer:
             scene.set_frustum_aspect(size[0] / size[1])
 
     def _refresh_status(self) -> None:
-        source: SourceStatus | None
-        student: StudentStatus | None
-        try:
-            source = self._controls.source_status()
-        except Exception:
-            log.debug("source_status failed", exc_info=True)
-            source = None
-        try:
-            student = self._controls.student_status()
-        except Exception:
-            log.debug("student_status failed", exc_info=True)
-            student = None
+        source = ask_runtime(self._controls.source_status)
+        student = ask_runtime(self._controls.student_status)
         if source is not None:
             if self._source_name is not None and source.name != self._source_name:
                 self._store.reset()
