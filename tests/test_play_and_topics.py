@@ -52,7 +52,8 @@ def test_play_publishes_recorded_qos_and_every_message(kitti_bag: Path, ros_node
 
 
 def test_every_topic_of_a_running_exercise_has_its_type_and_qos(kitti_bag: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
-    runner = start_cli("run", REPO / "exercises" / "visual_odom" / "template.py", "--bag", kitti_bag, "--rate", "0.5", "--no-gui")
+    # --loop: the run lasts until we stop it, however long discovery takes here
+    runner = start_cli("run", REPO / "exercises" / "visual_odom" / "template.py", "--bag", kitti_bag, "--loop", "--no-gui")
     expected = {
         topics.IMAGE_RAW.name: ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
         topics.CAMERA_INFO.name: ("sensor_msgs/msg/CameraInfo", ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL),
@@ -65,7 +66,7 @@ def test_every_topic_of_a_running_exercise_has_its_type_and_qos(kitti_bag: Path,
     try:
         assert wait_until(lambda: all(_offered(ros_node, name) for name in expected), timeout=30)
         for name, offered in expected.items():
-            assert set(_offered(ros_node, name).values()) == {offered}, name
+            assert set(_offered(ros_node, name).values()) == {offered}, (name, _offered(ros_node, name))
     finally:
         code, _, err = stop_cli(runner)
     assert code == 130, err
