@@ -18,11 +18,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from visual_odom import metrics
+from visual_odom.trajectory import metrics
 from visual_odom.calibration import load_calibration
-from visual_odom.odometry import GroundPlaneParams, GroundPlaneScale, GroundTruthScale, MonocularOdometry
+from visual_odom.odometry import GroundPlaneParams, GroundPlaneScale, GroundTruthScale, MotionTracker
 from visual_odom.odometry import PoseIntegrator, ScalePolicy, UnitScale
-from visual_odom.trajectory_files import read_kitti
+from visual_odom.trajectory.files import read_kitti
 
 REPO = Path(__file__).resolve().parents[1]
 KITTI_CAMERA_HEIGHT_M = 1.65
@@ -77,7 +77,7 @@ def main() -> None:
           f"OpenCV {cv2.__version__}, cv2.setNumThreads(1): one core")  # fmt: skip
 
     # Reference: one odometry run; every scale policy integrates the same motions.
-    odometry = MonocularOdometry(camera)
+    odometry = MotionTracker(camera)
     policies: dict[str, ScalePolicy] = {
         "gt": GroundTruthScale(truth[:, :3, 3]),
         "unit": UnitScale(),

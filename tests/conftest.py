@@ -13,7 +13,7 @@ import pytest
 os.environ["ROS_DOMAIN_ID"] = os.environ.get("VISUAL_ODOM_TEST_DOMAIN", str(1 + os.getpid() % 100))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
-from visual_odom.dds import configure_middleware  # noqa: E402
+from visual_odom.bus.dds import configure_middleware  # noqa: E402
 
 configure_middleware()
 

@@ -24,7 +24,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin
 
-from visual_odom import topics
+from visual_odom.bus import topics
 from visual_odom.bagtools import BagReader, kitti_to_bag
 from visual_odom.bagtools.reader import bag_qos, profile_from_bag
 from visual_odom.errors import BagError

@@ -14,7 +14,7 @@ from visual_odom.calibration import (
     load_calibration,
 )
 from visual_odom.errors import CalibrationError
-from visual_odom.images import TYPESTORE
+from visual_odom.bus.images import TYPESTORE
 
 CAMERA_CALIBRATION_YAML = """\
 image_width: 640

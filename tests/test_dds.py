@@ -6,7 +6,7 @@ import fcntl
 import os
 import time
 
-from visual_odom import dds
+from visual_odom.bus import dds
 
 
 def _segment(name: str, age_s: float) -> tuple[object, object]:

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from conftest import KITTI_FIXTURE, run_cli
-from visual_odom.evaluation import METRIC_KEYS, score
-from visual_odom.types import StampedPosition
+from visual_odom.evaluation.scoring import METRIC_KEYS, score
+from visual_odom.types import StampedPose
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,7 @@ def test_eval_needs_ground_truth(tmp_path: Path) -> None:
 
 
 def test_score_leaves_rotation_out_for_point_estimates() -> None:
-    truth = [StampedPosition(k, (10 * np.sin(k / 60), 0.0, 10 * np.cos(k / 60))) for k in range(300)]
+    truth = [StampedPose(k, (10 * np.sin(k / 60), 0.0, 10 * np.cos(k / 60))) for k in range(300)]
     estimate = [p._replace(xyz=tuple(2.0 * np.array(p.xyz))) for p in truth]  # right shape, twice the size
     values = score(estimate, truth, with_orientation=False, frames_total=310, time_per_frame_ms=[1.0, 3.0], wall_s=1.0)
     assert values["rpe_rot_deg_per_100m"] is None

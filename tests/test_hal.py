@@ -12,7 +12,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float32
 
 from conftest import run_cli, start_cli, stop_cli, wait_until
-from visual_odom import topics
+from visual_odom.bus import topics
 from visual_odom.hal import as_display_image, as_point
 from visual_odom.types import ns_to_stamp, stamp_to_ns
 

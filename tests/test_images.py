@@ -8,7 +8,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
 
 from visual_odom.errors import ImageEncodingError
-from visual_odom.images import TYPESTORE, decode_image, encode_image, image_to_bgr
+from visual_odom.bus.images import TYPESTORE, decode_image, encode_image, image_to_bgr
 
 RNG = np.random.default_rng(0)
 BGR = RNG.integers(0, 256, (5, 7, 3), dtype=np.uint8)

@@ -10,7 +10,7 @@ from bagfactory import copy_sequence, storage_file
 from rclpy.qos import ReliabilityPolicy
 from ruamel.yaml import YAML
 
-from visual_odom import topics
+from visual_odom.bus import topics
 from visual_odom.bagtools import BagReader, kitti_to_bag
 from visual_odom.bagtools.kitti import read_kitti_poses, read_kitti_times
 from visual_odom.calibration import KITTI_EXERCISE_INTRINSICS

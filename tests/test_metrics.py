@@ -11,8 +11,8 @@ from evo.core import geometry, lie_algebra
 from evo.core import metrics as evo_metrics
 from evo.core.trajectory import PosePath3D
 
-from visual_odom import metrics
-from visual_odom.trajectory_files import read_kitti
+from visual_odom.trajectory import metrics
+from visual_odom.trajectory.files import read_kitti
 
 LENGTHS = metrics.KITTI_SHORT_SEGMENTS_M
 

@@ -29,16 +29,17 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
+from visual_odom.bundled import EXERCISES
 from conftest import KITTI_FIXTURE, REPO, run_cli, stop_cli, wait_until
-from visual_odom import topics
-from visual_odom.metrics import ate_sim3_rmse_m
-from visual_odom.odometer_node import INFO, INFO_KEYS, NODE_NAME, ODOMETRY, POSE, RESET_SERVICE, MonoOdometer
+from visual_odom.bus import topics
+from visual_odom.trajectory.metrics import ate_sim3_rmse_m
+from visual_odom.odometer._node import INFO, INFO_KEYS, NODE_NAME, ODOMETRY, POSE, RESET_SERVICE, OdometerNode
 from visual_odom.runtime.runtime import camera_info_message
 from visual_odom.calibration import KITTI_EXERCISE_INTRINSICS
-from visual_odom.images import encode_image
-from visual_odom.trajectory_files import rotation_from_quat_xyzw
+from visual_odom.bus.images import encode_image
+from visual_odom.geometry import rotation_from_quat_xyzw
 
-REFERENCE_ROS2 = REPO / "exercises" / "visual_odom" / "reference_ros2.py"
+REFERENCE_ROS2 = EXERCISES / "reference_ros2.py"
 WAIT_S = 30.0
 
 # The session's frames: fixture images 0-9, three black frames (the VO gets lost), images 13-18;
@@ -125,8 +126,8 @@ def session() -> Iterator[Session]:
         context = Context()
         rclpy.init(context=context, args=["test", *args], domain_id=SESSION_DOMAIN)
         contexts.append(context)
-    default = MonoOdometer(context=contexts[0])
-    with_params = MonoOdometer(context=contexts[1], node_name="odo_params")
+    default = OdometerNode(context=contexts[0])
+    with_params = OdometerNode(context=contexts[1], node_name="odo_params")
     probe = rclpy.create_node("odometer_probe", context=contexts[2])
     probe.create_timer(0.05, lambda: None)  # wakes its executor, so entities made later join at once
     for node, context in ((default, contexts[0]), (with_params, contexts[1]), (probe, contexts[2])):
@@ -167,8 +168,8 @@ def _record(probe: Node, child: subprocess.Popen[str]) -> Session:
         subscriptions.append(probe.create_subscription(ODOMETRY.msg_type, _topic(node, ODOMETRY.name), keep(s.odometry, node), ODOMETRY.qos))
         subscriptions.append(probe.create_subscription(POSE.msg_type, _topic(node, POSE.name), keep(s.poses, node), POSE.qos))
         subscriptions.append(probe.create_subscription(INFO.msg_type, _topic(node, INFO.name), keep_info(node), INFO.qos))
-    images = probe.create_publisher(topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, topics.IMAGE_RAW.qos)
-    camera_info = probe.create_publisher(topics.CAMERA_INFO.msg_type, topics.CAMERA_INFO.name, topics.CAMERA_INFO.qos)
+    images = topics.IMAGE_RAW.publisher(probe)
+    camera_info = topics.CAMERA_INFO.publisher(probe)
     assert wait_until(
         lambda: images.get_subscription_count() >= len(NODES) and all(sub.get_publisher_count() >= 1 for sub in subscriptions),
         timeout=WAIT_S,
@@ -288,7 +289,7 @@ def test_bad_parameters_are_one_line_and_exit_1(args: list[str], message: str) -
     out, err = result.communicate(timeout=WAIT_S)
     assert result.returncode == 1, err
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("visual-odom odometer: error: "), err
+    assert len(lines) == 1 and lines[0].startswith("visual-odom: error: "), err
     assert message in lines[0]
 
 

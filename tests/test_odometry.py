@@ -15,21 +15,21 @@ import cv2
 import numpy as np
 import pytest
 
-from visual_odom import metrics
+from visual_odom.trajectory import metrics
 from visual_odom.calibration import estimate_intrinsics, load_calibration
 from visual_odom.odometry import (
     GroundPlaneParams,
     GroundPlaneScale,
     GroundTruthScale,
-    MonocularOdometry,
+    MotionTracker,
     MotionEstimate,
-    Odometer,
+    TrajectoryEstimator,
     OdometryError,
     OdometryParams,
     PoseIntegrator,
     UnitScale,
 )
-from visual_odom.trajectory_files import read_kitti
+from visual_odom.trajectory.files import read_kitti
 from visual_odom.types import CameraIntrinsics
 
 CREEK = Path(__file__).resolve().parents[2] / "shared" / "data" / "creek.mp4"
@@ -49,7 +49,7 @@ def drive(kitti_dir: Path) -> Drive:
     """The fixture frames, their calibration and ground truth, and one odometry run over them."""
     images = [np.asarray(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)) for p in sorted((kitti_dir / "image_0").glob("*.png"))]
     camera = load_calibration(kitti_dir / "calib.txt")
-    odometry = MonocularOdometry(camera)
+    odometry = MotionTracker(camera)
     return Drive(images, camera, read_kitti(kitti_dir / "poses.txt"), [odometry.process(i) for i in images])
 
 
@@ -84,13 +84,13 @@ def test_motions_are_in_the_camera_optical_frame(drive: Drive) -> None:
 
 
 def test_the_odometry_api_has_no_ground_truth_input() -> None:
-    assert list(inspect.signature(MonocularOdometry).parameters) == ["camera", "params"]
-    assert list(inspect.signature(MonocularOdometry.process).parameters) == ["self", "image"]
+    assert list(inspect.signature(MotionTracker).parameters) == ["camera", "params"]
+    assert list(inspect.signature(MotionTracker.process).parameters) == ["self", "image"]
     assert not [name for name in OdometryParams.__dataclass_fields__ if "truth" in name or "gt" in name]
 
 
 def test_a_repeated_image_is_skipped_not_integrated(drive: Drive) -> None:
-    odometry = MonocularOdometry(drive.camera)
+    odometry = MotionTracker(drive.camera)
     first = odometry.process(drive.images[0])
     again = odometry.process(drive.images[0])
     assert first.keyframe_changed and not first.got_lost
@@ -103,7 +103,7 @@ def test_a_repeated_image_is_skipped_not_integrated(drive: Drive) -> None:
 
 
 def test_a_black_image_gets_the_odometry_lost_and_it_restarts(drive: Drive) -> None:
-    odometry = MonocularOdometry(drive.camera)
+    odometry = MotionTracker(drive.camera)
     odometry.process(drive.images[0])
     odometry.process(drive.images[1])
     black = np.zeros_like(drive.images[2])
@@ -117,7 +117,7 @@ def test_a_black_image_gets_the_odometry_lost_and_it_restarts(drive: Drive) -> N
 
 
 def test_bgr_images_give_the_motion_of_their_gray_version(drive: Drive) -> None:
-    from_gray, from_bgr = MonocularOdometry(drive.camera), MonocularOdometry(drive.camera)
+    from_gray, from_bgr = MotionTracker(drive.camera), MotionTracker(drive.camera)
     for frame in range(3):
         a = from_gray.process(drive.images[frame])
         b = from_bgr.process(cv2.cvtColor(drive.images[frame], cv2.COLOR_GRAY2BGR))
@@ -136,21 +136,21 @@ def test_bgr_images_give_the_motion_of_their_gray_version(drive: Drive) -> None:
 )
 def test_bad_images_are_refused_with_what_to_do(image: np.ndarray, message: str) -> None:
     with pytest.raises(OdometryError, match=message):
-        MonocularOdometry(np.eye(3)).process(image)
+        MotionTracker(np.eye(3)).process(image)
 
 
 def test_bad_cameras_parameters_and_size_changes_are_refused(drive: Drive) -> None:
     with pytest.raises(OdometryError, match="3×3"):
-        MonocularOdometry(np.eye(4))
+        MotionTracker(np.eye(4))
     with pytest.raises(OdometryError, match="fx, fy > 0"):
-        MonocularOdometry(np.diag([-1.0, 1.0, 1.0]))
+        MotionTracker(np.diag([-1.0, 1.0, 1.0]))
     with pytest.raises(OdometryError, match="max_features"):
         OdometryParams(max_features=0)
     with pytest.raises(OdometryError, match="odd"):
         OdometryParams(lk_window=10)
     with pytest.raises(OdometryError, match="camera_height_m"):
         GroundPlaneParams(camera_height_m=0.0)
-    odometry = MonocularOdometry(drive.camera)
+    odometry = MotionTracker(drive.camera)
     odometry.process(drive.images[0])
     with pytest.raises(OdometryError, match="reset"):
         odometry.process(drive.images[1][:, :600])
@@ -159,7 +159,7 @@ def test_bad_cameras_parameters_and_size_changes_are_refused(drive: Drive) -> No
 
 
 def test_the_odometer_chains_odometry_scale_and_poses(drive: Drive) -> None:
-    odometer = Odometer(MonocularOdometry(drive.camera), GroundTruthScale(drive.truth[:, :3, 3]))
+    odometer = TrajectoryEstimator(MotionTracker(drive.camera), GroundTruthScale(drive.truth[:, :3, 3]))
     poses = [odometer.process(image)[1] for image in drive.images[:10]]
     expected = integrate(drive.motions[:10], GroundTruthScale(drive.truth[:, :3, 3]))
     np.testing.assert_allclose(poses, expected)
@@ -230,7 +230,7 @@ def test_uncalibrated_video_tracks_and_reports_when_lost() -> None:
     while (frame := capture.read()[1]) is not None:
         frames.append(frame)
     height, width = frames[0].shape[:2]
-    odometry = MonocularOdometry(estimate_intrinsics(width, height))
+    odometry = MotionTracker(estimate_intrinsics(width, height))
     motions = [odometry.process(frame) for frame in frames]
     params = odometry.params
     assert sum(m.motion_estimate_valid for m in motions) > len(frames) // 2

@@ -9,8 +9,9 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
+from visual_odom.bundled import EXERCISES
 from conftest import REPO, run_cli, start_cli, stop_cli, wait_until
-from visual_odom import topics
+from visual_odom.bus import topics
 from visual_odom.types import stamp_to_ns
 
 
@@ -53,7 +54,7 @@ def test_play_publishes_recorded_qos_and_every_message(kitti_bag: Path, ros_node
 
 def test_every_topic_of_a_running_exercise_has_its_type_and_qos(kitti_bag: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
     # --loop: the run lasts until we stop it, however long discovery takes here
-    runner = start_cli("run", REPO / "exercises" / "visual_odom" / "template.py", "--bag", kitti_bag, "--loop", "--no-gui")
+    runner = start_cli("run", EXERCISES / "template.py", "--bag", kitti_bag, "--loop", "--no-gui")
     expected = {
         topics.IMAGE_RAW.name: ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
         topics.CAMERA_INFO.name: ("sensor_msgs/msg/CameraInfo", ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL),

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from visual_odom.bundled import EXERCISES
 from conftest import REPO, run_cli
 
-TEMPLATES = REPO / "exercises" / "visual_odom"
+TEMPLATES = EXERCISES
 
 HAL_RECORDING_FRAMES = """
 import json, WebGUI
@@ -168,8 +169,8 @@ def test_bad_input_is_one_line_and_exit_1(make_args, message: str, kitti_bag: Pa
 def _bag_with_wrong_image_type(path: Path) -> Path:
     from rosbags.rosbag2 import Writer
 
-    from visual_odom import topics
-    from visual_odom.images import TYPESTORE
+    from visual_odom.bus import topics
+    from visual_odom.bus.images import TYPESTORE
 
     with Writer(path, version=9) as writer:
         connection = writer.add_connection(topics.KITTI_IMAGE.name, "std_msgs/msg/String", typestore=TYPESTORE)

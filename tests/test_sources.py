@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from visual_odom import topics
+from visual_odom.bus import topics
 from visual_odom.errors import BagError, VideoError
 from visual_odom.runtime.playback import Playback
 from visual_odom.sources import SourceItem, open_source

@@ -10,18 +10,17 @@ import pytest
 from evo.core.trajectory import PosePath3D, PoseTrajectory3D
 from evo.tools import file_interface
 
-from visual_odom.trajectory_files import (
+from visual_odom.trajectory.files import (
     TrajectoryFileError,
     pose_of,
-    quat_xyzw_from_rotation,
     read_kitti,
     read_tum,
-    rotation_from_quat_xyzw,
-    stamped_position,
+    stamped_pose,
     write_kitti,
     write_tum,
 )
-from visual_odom.types import StampedPosition
+from visual_odom.geometry import quat_xyzw_from_rotation, rotation_from_quat_xyzw
+from visual_odom.types import StampedPose
 
 
 @pytest.fixture
@@ -30,9 +29,9 @@ def truth(kitti_dir: Path) -> np.ndarray:
     return poses
 
 
-def _stamped(poses: np.ndarray) -> list[StampedPosition]:
+def _stamped(poses: np.ndarray) -> list[StampedPose]:
     """Stamps 0.1037359 s apart, as KITTI's, with nanosecond digits a float would round away."""
-    return [stamped_position(1_700_000_000_123_456_789 + k * 103_735_900, pose) for k, pose in enumerate(poses)]
+    return [stamped_pose(1_700_000_000_123_456_789 + k * 103_735_900, pose) for k, pose in enumerate(poses)]
 
 
 def test_kitti_poses_read_as_the_file_says(kitti_dir: Path, truth: np.ndarray) -> None:
@@ -77,7 +76,7 @@ def test_tum_agrees_with_evo_both_ways(tmp_path: Path, truth: np.ndarray) -> Non
 
 def test_tum_skips_comments_and_blank_lines(tmp_path: Path) -> None:
     (tmp_path / "t.tum").write_text("# stamp x y z qx qy qz qw\n\n1.5 1 2 3 0 0 0 1\n  # end\n")
-    assert read_tum(tmp_path / "t.tum") == [StampedPosition(1_500_000_000, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0))]
+    assert read_tum(tmp_path / "t.tum") == [StampedPose(1_500_000_000, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0))]
 
 
 def test_quaternions_and_rotations_agree() -> None:

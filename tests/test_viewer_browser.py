@@ -21,9 +21,10 @@ import pytest
 from playwright.sync_api import expect
 
 from visual_odom.bagtools import kitti_to_bag
+from visual_odom.bundled import EXERCISES
 
 REPO = Path(__file__).resolve().parents[1]
-TEMPLATE = REPO / "exercises" / "visual_odom" / "template.py"
+TEMPLATE = EXERCISES / "template.py"
 KITTI_FIXTURE = REPO / "fixtures" / "kitti00_100f"
 VIDEO_FIXTURE = REPO / "fixtures" / "kitti00_40f.mp4"
 BAG_FRAMES = 30

@@ -22,9 +22,9 @@ from rclpy.node import Node
 from std_msgs.msg import Float32
 
 from conftest import wait_until
-from visual_odom import topics
+from visual_odom.bus import topics
 from visual_odom.errors import VideoError
-from visual_odom.images import encode_image
+from visual_odom.bus.images import encode_image
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
 from visual_odom.types import ns_to_stamp
 from visual_odom.viewer import Viewer
@@ -126,13 +126,11 @@ class Bus:
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("viewer_test_publisher", context=self.context)
-        self.image = self.node.create_publisher(topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, topics.IMAGE_RAW.qos)
-        self.debug = self.node.create_publisher(topics.IMAGE_DEBUG.msg_type, topics.IMAGE_DEBUG.name, topics.IMAGE_DEBUG.qos)
-        self.gt = self.node.create_publisher(topics.GT_POSE.msg_type, topics.GT_POSE.name, topics.GT_POSE.qos)
-        self.estimate = self.node.create_publisher(
-            topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, topics.ESTIMATED_POINT.qos
-        )
-        self.loop_rate = self.node.create_publisher(topics.LOOP_RATE.msg_type, topics.LOOP_RATE.name, topics.LOOP_RATE.qos)
+        self.image = topics.IMAGE_RAW.publisher(self.node)
+        self.debug = topics.IMAGE_DEBUG.publisher(self.node)
+        self.gt = topics.GT_POSE.publisher(self.node)
+        self.estimate = topics.ESTIMATED_POINT.publisher(self.node)
+        self.loop_rate = topics.LOOP_RATE.publisher(self.node)
 
     def wait_for_viewer(self, viewer_node: Node) -> None:
         """Both sides matched: a BEST_EFFORT reader drops what comes before it knows the writer."""
@@ -389,7 +387,7 @@ def test_switching_source_resetting_and_aligning_from_the_page(  # type: ignore[
 
 
 def test_a_bad_image_shows_why_on_its_panel(bus: Bus, under_test: ViewerUnderTest) -> None:
-    from visual_odom.images import TYPESTORE
+    from visual_odom.bus.images import TYPESTORE
 
     types = TYPESTORE.types
     msg = types["sensor_msgs/msg/Image"](

@@ -9,7 +9,7 @@ import pytest
 import viser
 import viser.transforms as vtf
 
-from visual_odom.metrics import ate_sim3_rmse_m
+from visual_odom.trajectory.metrics import ate_sim3_rmse_m
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
 from visual_odom.viewer._controls import UploadFolder, sanitized_filename, upload_problem
 from visual_odom.viewer._panels import (

@@ -10,8 +10,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import commands
-from .dds import exit_process
+from .bus.dds import exit_process
+from .bundled import REFERENCE
 from .errors import VisualOdomError
+from .odometry import SCALE_NAMES
 
 
 def _add_source_options(parser: argparse.ArgumentParser, *, required: bool) -> None:
@@ -69,8 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eval", help="run a solution (default: the reference) in lockstep on a bag and score it")
     p.add_argument("bag", type=Path)
-    p.add_argument("--solution", type=Path, help="HAL or ROS 2-direct file (default: exercises/visual_odom/reference.py)")
-    p.add_argument("--scale", choices=["gt", "ground", "unit"], default="gt", help="passed to the solution as --scale")
+    p.add_argument("--solution", type=Path, help="HAL or ROS 2-direct file (default: the bundled reference.py)")
+    p.add_argument("--scale", choices=SCALE_NAMES, default="gt", help="passed to the solution as --scale")
     p.add_argument("--calib", type=Path)
     p.add_argument("--frames", type=int, help="only the first N frames")
     p.add_argument("--json", type=Path, dest="json_out", help="write the metrics here")
@@ -109,7 +111,7 @@ def dispatch(args: argparse.Namespace, student_args: tuple[str, ...] = ()) -> in
     if args.command == "eval":
         return commands.evaluate(
             args.bag,
-            solution=args.solution or commands.REFERENCE,
+            solution=args.solution or REFERENCE,
             scale=args.scale,
             calib=args.calib,
             frames=args.frames,
@@ -128,18 +130,16 @@ def _terminate(signum: int, frame: object) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """``visual-odom ...``; with ``run``, what follows ``--`` goes to the student's file."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["odometer"]:  # the node parses its own flags and --ros-args
-        from .odometer_node import main as odometer_main
-
-        return odometer_main(argv[1:])
-    student_args: tuple[str, ...] = ()
-    if "--" in argv:
-        split = argv.index("--")
-        argv, student_args = argv[:split], tuple(argv[split + 1 :])
-    args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[visual-odom] %(message)s", stream=sys.stderr)
-    signal.signal(signal.SIGTERM, _terminate)
     try:
+        if argv[:1] == ["odometer"]:  # the node parses its own flags and --ros-args
+            return commands.odometer(argv[1:])
+        student_args: tuple[str, ...] = ()
+        if "--" in argv:
+            split = argv.index("--")
+            argv, student_args = argv[:split], tuple(argv[split + 1 :])
+        args = build_parser().parse_args(argv)
+        signal.signal(signal.SIGTERM, _terminate)
         return dispatch(args, student_args)
     except VisualOdomError as err:
         print(f"visual-odom: error: {err}", file=sys.stderr)

@@ -6,12 +6,21 @@ import json
 import logging
 import time
 from pathlib import Path
+from collections.abc import Sequence
 from typing import NamedTuple
 
-from . import evaluation, topics
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from .bundled import DEMO_SEQUENCE, REFERENCE
+from .evaluation import scoring as evaluation
+from .bus import topics
 from .bagtools import format_info, kitti_to_bag
+from .bus.dds import configure_middleware
 from .calibration import load_calibration
 from .errors import VisualOdomError
+from .odometer import PROG, OdometerNode, parameter_overrides_from
 from .runtime.runtime import Runtime
 from .runtime.student import check_student_file
 from .sources import FrameSource, open_source
@@ -130,9 +139,8 @@ def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
         return 0 if keep_serving else 130
 
 
-REPO = Path(__file__).resolve().parents[2]
-DEMO_DIR = REPO / "build" / "demo"
-REFERENCE = REPO / "exercises" / "visual_odom" / "reference.py"
+DEMO_DIR = Path("build") / "demo"
+"""Where ``demo`` keeps its bag and writes its results: under the current directory."""
 
 
 def evaluate(
@@ -186,7 +194,40 @@ def demo(gui: bool = True, host: str = "127.0.0.1", port: int = 8080) -> int:
     viewer (headless: scored in lockstep, as ``eval`` does)."""
     bag = DEMO_DIR / "kitti00_100f"
     if not (bag / "metadata.yaml").is_file():
-        kitti_to_bag(REPO / "fixtures" / "kitti00_100f", bag)
+        kitti_to_bag(DEMO_SEQUENCE, bag)
     if not gui:
         return evaluate(bag, out=DEMO_DIR / "out", json_out=DEMO_DIR / "out" / "metrics.json")
     return run(REFERENCE, SourceOptions(bag=bag), out=DEMO_DIR / "out", gui=True, host=host, port=port)
+
+
+SHUTDOWN_POLL_S = 0.5
+"""``odometer`` notices a shut-down context within this time."""
+
+
+def odometer(argv: Sequence[str]) -> int:
+    """``visual-odom odometer ARGS``: spin the node until Ctrl-C or SIGTERM."""
+    try:
+        overrides = parameter_overrides_from(argv)
+    except SystemExit as exit_:  # --help
+        return exit_.code if isinstance(exit_.code, int) else 0
+    configure_middleware()
+    rclpy.init(args=[PROG, *argv])
+    node = None
+    try:
+        node = OdometerNode(parameter_overrides=overrides)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            # Bounded waits: rclpy's SIGTERM handler can wake a waiting executor just before it
+            # shuts the context down, leaving an unbounded spin() asleep for good.
+            executor.spin_once(timeout_sec=SHUTDOWN_POLL_S)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RCLError:
+        if rclpy.ok():  # not the shutdown racing our wait set: a real failure
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

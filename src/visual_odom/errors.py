@@ -42,3 +42,7 @@ class OdometryError(VisualOdomError):
 
 class TrajectoryFileError(VisualOdomError):
     """A trajectory file cannot be read or written."""
+
+
+class OdometerParameterError(VisualOdomError):
+    """A parameter or flag of the odometer node has a value it cannot use."""

@@ -11,7 +11,6 @@ import atexit
 import math
 import threading
 import time
-from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
@@ -24,15 +23,15 @@ from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float32
 
-from . import topics
+from .bus import topics
 from .calibration import intrinsics_from_camera_info
-from .dds import configure_middleware
+from .bus.dds import configure_middleware
 from .errors import HalError
-from .images import decode_image, encode_image
-from .messages import pose_message, pose_to_position
+from .bus.images import decode_image, encode_image
+from .bus.messages import pose_message
+from .bus.truth import TruthBuffer
 from .types import ns_to_stamp
 
-_GT_KEPT = 2000
 _GT_WAIT_S = 0.2
 _CAMERA_INFO_WAIT_S = 5.0
 _POLL_WAIT_S = 0.001
@@ -71,17 +70,17 @@ class HalClient:
         self._received = 0
         self._returned_index = -1
         self._returned_stamp_ns: int | None = None
-        self._ground_truth: OrderedDict[int, tuple[float, float, float]] = OrderedDict()
+        self._ground_truth = TruthBuffer()
         self._camera_matrix: np.ndarray | None = None
         node = self._node
-        node.create_subscription(topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, self._on_image, topics.IMAGE_RAW.qos, raw=True)
-        node.create_subscription(topics.GT_POSE.msg_type, topics.GT_POSE.name, self._on_pose, topics.GT_POSE.qos)
-        node.create_subscription(topics.CAMERA_INFO.msg_type, topics.CAMERA_INFO.name, self._on_camera_info, topics.CAMERA_INFO.qos)
-        self._point_pub = node.create_publisher(topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, topics.ESTIMATED_POINT.qos)
-        self._pose_pub = node.create_publisher(topics.ESTIMATED_POSE.msg_type, topics.ESTIMATED_POSE.name, topics.ESTIMATED_POSE.qos)
-        self._debug_pub = node.create_publisher(topics.IMAGE_DEBUG.msg_type, topics.IMAGE_DEBUG.name, topics.IMAGE_DEBUG.qos)
-        self._rate_pub = node.create_publisher(topics.LOOP_RATE.msg_type, topics.LOOP_RATE.name, topics.LOOP_RATE.qos)
-        self._processing_pub = node.create_publisher(topics.PROCESSING_TIME.msg_type, topics.PROCESSING_TIME.name, topics.PROCESSING_TIME.qos)
+        topics.IMAGE_RAW.subscription(node, self._on_image, raw=True)
+        topics.GT_POSE.subscription(node, self._on_pose)
+        topics.CAMERA_INFO.subscription(node, self._on_camera_info)
+        self._point_pub = topics.ESTIMATED_POINT.publisher(node)
+        self._pose_pub = topics.ESTIMATED_POSE.publisher(node)
+        self._debug_pub = topics.IMAGE_DEBUG.publisher(node)
+        self._rate_pub = topics.LOOP_RATE.publisher(node)
+        self._processing_pub = topics.PROCESSING_TIME.publisher(node)
         self._returned_at: float | None = None
         """``time.perf_counter()`` when getImage() returned a new frame; cleared by its estimate."""
         self._executor = SingleThreadedExecutor(context=self._context)
@@ -120,11 +119,8 @@ class HalClient:
             self._lock.notify_all()
 
     def _on_pose(self, msg: object) -> None:
-        truth = pose_to_position(msg)
         with self._lock:
-            self._ground_truth[truth.stamp_ns] = truth.xyz
-            while len(self._ground_truth) > _GT_KEPT:
-                self._ground_truth.popitem(last=False)
+            self._ground_truth.add(msg)
             self._lock.notify_all()
 
     def _on_camera_info(self, msg: object) -> None:

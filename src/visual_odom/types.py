@@ -21,7 +21,7 @@ class Frame(NamedTuple):
     """H×W×3 BGR uint8 (mono sources converted), never rescaled."""
 
 
-class StampedPosition(NamedTuple):
+class StampedPose(NamedTuple):
     """A 3D position at a frame stamp, in the optical frame of camera 0 at frame 0."""
 
     stamp_ns: int

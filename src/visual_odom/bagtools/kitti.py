@@ -44,11 +44,11 @@ from rosbags.interfaces import Connection
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from ruamel.yaml import YAML
 
-from .. import topics
+from ..bus import topics
 from ..calibration import read_kitti_projection
 from ..errors import BagError, CalibrationError, KittiError
-from ..images import TYPESTORE, encode_image, header
-from ..trajectory_files import quat_xyzw_from_rotation
+from ..bus.images import TYPESTORE, encode_image, header
+from ..geometry import quat_xyzw_from_rotation
 from .reader import bag_qos
 
 HUMBLE_METADATA_VERSION = 5

@@ -30,8 +30,8 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from ..errors import BagError
-from ..images import TYPESTORE
-from ..topics import RELIABLE_10
+from ..bus.images import TYPESTORE
+from ..bus.topics import RELIABLE_10
 
 STORAGE_SUFFIXES = (".db3", ".mcap")
 

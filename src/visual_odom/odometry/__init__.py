@@ -4,25 +4,37 @@ Frames: every pose and position is in a camera optical frame (x right, y down, z
 metres); integrated poses are those of the camera at each frame in camera 0 at frame 0 (the
 KITTI ``poses.txt`` convention). Scale comes from a separate, swappable policy::
 
-    odometer = Odometer(MonocularOdometry(intrinsics), GroundPlaneScale(GroundPlaneParams(1.65)))
+    odometer = TrajectoryEstimator(MotionTracker(intrinsics), GroundPlaneScale(GroundPlaneParams(1.65)))
     motion, pose = odometer.process(image)   # pose: 4×4, camera → camera 0
 """
 
-from ._integrate import Odometer, PoseIntegrator
-from ._odometer import MonocularOdometry
-from ._scale import GroundPlaneParams, GroundPlaneScale, GroundTruthScale, ScalePolicy, UnitScale
+from ._integrate import PoseIntegrator, TrajectoryEstimator
+from ._odometer import MotionTracker
+from ._scale import (
+    SCALE_NAMES,
+    GroundPlaneParams,
+    GroundPlaneScale,
+    GroundTruthScale,
+    ScaleName,
+    ScalePolicy,
+    UnitScale,
+    scale_policy,
+)
 from ._types import MotionEstimate, OdometryError, OdometryParams
 
 __all__ = [
+    "SCALE_NAMES",
     "GroundPlaneParams",
     "GroundPlaneScale",
     "GroundTruthScale",
-    "MonocularOdometry",
+    "MotionTracker",
     "MotionEstimate",
-    "Odometer",
+    "TrajectoryEstimator",
     "OdometryError",
     "OdometryParams",
     "PoseIntegrator",
+    "ScaleName",
     "ScalePolicy",
     "UnitScale",
+    "scale_policy",
 ]

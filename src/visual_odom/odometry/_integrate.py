@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._odometer import MonocularOdometry
+from ._odometer import MotionTracker
 from ._scale import ScalePolicy
 from ._types import MotionEstimate
 
@@ -38,10 +38,10 @@ class PoseIntegrator:
         return pose
 
 
-class Odometer:
+class TrajectoryEstimator:
     """Odometry, scale policy and integration in one call: image in, metric pose out."""
 
-    def __init__(self, odometry: MonocularOdometry, scale: ScalePolicy) -> None:
+    def __init__(self, odometry: MotionTracker, scale: ScalePolicy) -> None:
         self.odometry = odometry
         self.scale = scale
         self._integrator = PoseIntegrator()

@@ -46,7 +46,7 @@ def camera_matrix_of(camera: CameraIntrinsics | np.ndarray) -> np.ndarray:
     return matrix
 
 
-class MonocularOdometry:
+class MotionTracker:
     """Frame-by-frame monocular visual odometry: relative motions up to scale, with diagnostics.
 
     ``camera``: intrinsics (or the 3×3 matrix K) of the undistorted images it will be given.

@@ -15,12 +15,17 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Literal, Protocol, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ._types import MotionEstimate, OdometryError
+
+
+ScaleName = Literal["gt", "ground", "unit"]
+"""The scale policies by the names the commands and solutions take (``--scale NAME``)."""
+SCALE_NAMES: tuple[ScaleName, ...] = get_args(ScaleName)
 
 
 class ScalePolicy(Protocol):
@@ -177,3 +182,18 @@ class GroundPlaneScale:
         if normal @ self._down <= np.cos(p.max_tilt_rad):
             return None
         return float(normal @ centre)
+
+
+def scale_policy(
+    name: ScaleName, *, true_positions_m: Positions | None = None, ground: GroundPlaneParams | None = None
+) -> ScalePolicy:
+    """The policy called ``name``: ``gt`` needs the positions the caller fills as truth arrives."""
+    if name == "gt":
+        if true_positions_m is None:
+            raise OdometryError("scale gt needs the true positions: give true_positions_m")
+        return GroundTruthScale(true_positions_m)
+    if name == "ground":
+        if ground is None:
+            raise OdometryError("scale ground needs the camera's height: give ground=GroundPlaneParams(...)")
+        return GroundPlaneScale(ground)
+    return UnitScale()

@@ -7,8 +7,8 @@ import threading
 import time
 from pathlib import Path
 
-from ..trajectory_files import write_tum
-from ..types import StampedPosition
+from ..trajectory.files import write_tum
+from ..types import StampedPose
 
 
 class Recorder:
@@ -33,8 +33,8 @@ class Recorder:
         self.frames_published = 0
         self.lockstep_timeouts = 0
         """Frames that lockstep let go without an estimate (the timeout ran out)."""
-        self.estimates: dict[int, StampedPosition] = {}
-        self.ground_truth: dict[int, StampedPosition] = {}
+        self.estimates: dict[int, StampedPose] = {}
+        self.ground_truth: dict[int, StampedPose] = {}
         self._started = time.monotonic()
 
     def add_frame(self, stamp_ns: int) -> None:
@@ -44,7 +44,7 @@ class Recorder:
             self.published_at[stamp_ns] = time.monotonic()
             self.estimated_at.pop(stamp_ns, None)  # a looped source sends the stamp again
 
-    def add_ground_truth(self, position: StampedPosition) -> None:
+    def add_ground_truth(self, position: StampedPose) -> None:
         with self._lock:
             self.ground_truth[position.stamp_ns] = position
 
@@ -52,7 +52,7 @@ class Recorder:
         with self._lock:
             return stamp_ns in self.estimated_at
 
-    def add_estimate(self, position: StampedPosition) -> None:
+    def add_estimate(self, position: StampedPose) -> None:
         with self._lock:
             self.estimates[position.stamp_ns] = position
             self.estimated_at.setdefault(position.stamp_ns, time.monotonic())
@@ -66,17 +66,17 @@ class Recorder:
         with self._lock:
             self.processing_ms.append(ms)
 
-    def add_orientation(self, pose: StampedPosition) -> None:
+    def add_orientation(self, pose: StampedPose) -> None:
         with self._lock:
             self.orientations[pose.stamp_ns] = pose.quat_xyzw
 
-    def _estimate(self, stamp_ns: int) -> StampedPosition:
+    def _estimate(self, stamp_ns: int) -> StampedPose:
         """The estimate of a stamp, with its orientation where the solution published one."""
         estimate = self.estimates[stamp_ns]
         quat = self.orientations.get(stamp_ns)
         return estimate if quat is None else estimate._replace(quat_xyzw=quat)
 
-    def paired(self) -> tuple[list[StampedPosition], list[StampedPosition], bool]:
+    def paired(self) -> tuple[list[StampedPose], list[StampedPose], bool]:
         """Estimates and the ground truth of the same frames, in stamp order, and whether every
         one of those estimates came with an orientation."""
         with self._lock:

@@ -18,11 +18,11 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import CameraInfo
 
-from .. import topics
+from ..bus import topics
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
-from ..dds import configure_middleware
-from ..images import encode_image
-from ..messages import point_to_position, pose_to_position
+from ..bus.dds import configure_middleware
+from ..bus.images import encode_image
+from ..bus.messages import point_to_stamped, pose_to_stamped
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import SourceStatus, StudentStatus
@@ -95,14 +95,11 @@ class Runtime:
         self._passthrough: dict[str, object] = {}
         self._estimate_arrived = threading.Condition()
         self._intrinsics: CameraIntrinsics | None = None
-        self._image_pub = self.node.create_publisher(topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, topics.IMAGE_RAW.qos)
-        self._camera_info_pub = self.node.create_publisher(topics.CAMERA_INFO.msg_type, topics.CAMERA_INFO.name, topics.CAMERA_INFO.qos)
-        self.node.create_subscription(topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, self._on_estimate, topics.ESTIMATED_POINT.qos)
-        self.node.create_subscription(topics.ESTIMATED_POSE.msg_type, topics.ESTIMATED_POSE.name, self._on_estimated_pose, topics.ESTIMATED_POSE.qos)
-        self.node.create_subscription(
-            topics.PROCESSING_TIME.msg_type, topics.PROCESSING_TIME.name,
-            lambda msg: self.recorder.add_processing_time(msg.data), topics.PROCESSING_TIME.qos,
-        )
+        self._image_pub = topics.IMAGE_RAW.publisher(self.node)
+        self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node)
+        topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
+        topics.ESTIMATED_POSE.subscription(self.node, self._on_estimated_pose)
+        topics.PROCESSING_TIME.subscription(self.node, lambda msg: self.recorder.add_processing_time(msg.data))
         if source is None:
             source = open_source(live=True, node=self.node)
         self._add_source(source)
@@ -188,12 +185,12 @@ class Runtime:
             self._camera_info_pub.publish(msg)
 
     def _on_estimate(self, msg: object) -> None:
-        self.recorder.add_estimate(point_to_position(msg))
+        self.recorder.add_estimate(point_to_stamped(msg))
         with self._estimate_arrived:
             self._estimate_arrived.notify_all()
 
     def _on_estimated_pose(self, msg: object) -> None:
-        self.recorder.add_orientation(pose_to_position(msg))
+        self.recorder.add_orientation(pose_to_stamped(msg))
 
     def _wait_for_estimate(self, frame: Frame) -> None:
         """Lockstep: hold the next frame until the student estimated this one (or timeout)."""

@@ -8,7 +8,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from visual_odom.dds import exit_process
+from ..bus.dds import exit_process
 
 
 def main() -> int:

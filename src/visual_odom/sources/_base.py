@@ -9,8 +9,8 @@ from typing import NamedTuple, Protocol
 from rclpy.qos import QoSProfile
 
 from ..errors import ImageEncodingError
-from ..images import image_to_bgr
-from ..types import CameraIntrinsics, Frame, StampedPosition, stamp_to_ns
+from ..bus.images import image_to_bgr
+from ..types import CameraIntrinsics, Frame, StampedPose, stamp_to_ns
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +29,7 @@ class SourceItem(NamedTuple):
     offset_s: float | None
     """When to emit it, in seconds since the source's start at recorded speed; ``None``: now."""
     frame: Frame | None = None
-    ground_truth: StampedPosition | None = None
+    ground_truth: StampedPose | None = None
     passthrough: tuple[str, bytes] | None = None
     """(topic, raw CDR message) to publish as recorded."""
 

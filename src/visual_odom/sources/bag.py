@@ -5,10 +5,10 @@ from __future__ import annotations
 from collections.abc import Iterator
 from pathlib import Path
 
-from .. import topics
+from ..bus import topics
 from ..bagtools import BagReader
 from ..calibration import intrinsics_from_camera_info
-from ..messages import pose_to_position
+from ..bus.messages import pose_to_stamped
 from ..types import CameraIntrinsics
 from ._base import ImageFrames, PassthroughTopic, SourceItem
 
@@ -55,7 +55,7 @@ class BagSource:
                     item = item._replace(frame=frame)
                     index += 1
             elif topic.name == topics.GT_POSE.name:
-                item = item._replace(ground_truth=pose_to_position(self.reader.deserialize(raw, topic.msgtype)))
+                item = item._replace(ground_truth=pose_to_stamped(self.reader.deserialize(raw, topic.msgtype)))
             yield item
 
     def close(self) -> None:

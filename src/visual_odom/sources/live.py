@@ -7,10 +7,10 @@ from collections.abc import Iterator
 
 from rclpy.node import Node
 
-from .. import topics
+from ..bus import topics
 from ..calibration import intrinsics_from_camera_info
-from ..images import IMAGE_TYPE, TYPESTORE
-from ..messages import pose_to_position
+from ..bus.images import IMAGE_TYPE, TYPESTORE
+from ..bus.messages import pose_to_stamped
 from ..types import CameraIntrinsics
 from ._base import ImageFrames, PassthroughTopic, SourceItem
 
@@ -30,9 +30,9 @@ class LiveSource:
         self._index = 0
         self._images = ImageFrames(topics.KITTI_IMAGE.name)
         self._subscriptions = [
-            node.create_subscription(topics.KITTI_IMAGE.msg_type, topics.KITTI_IMAGE.name, self._on_image, topics.KITTI_IMAGE.qos, raw=True),
-            node.create_subscription(topics.GT_POSE.msg_type, topics.GT_POSE.name, self._on_pose, topics.GT_POSE.qos),
-            node.create_subscription(topics.KITTI_CAMERA_INFO.msg_type, topics.KITTI_CAMERA_INFO.name, self._on_camera_info, topics.KITTI_CAMERA_INFO.qos),
+            topics.KITTI_IMAGE.subscription(node, self._on_image, raw=True),
+            topics.GT_POSE.subscription(node, self._on_pose),
+            topics.KITTI_CAMERA_INFO.subscription(node, self._on_camera_info),
         ]
         self._node = node
 
@@ -50,7 +50,7 @@ class LiveSource:
             self._index += 1
 
     def _on_pose(self, msg: object) -> None:
-        self._put(SourceItem(None, ground_truth=pose_to_position(msg)))
+        self._put(SourceItem(None, ground_truth=pose_to_stamped(msg)))
 
     def _on_camera_info(self, msg: object) -> None:
         self.intrinsics = intrinsics_from_camera_info(msg)

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import viser
 
-from ..images import decode_image
+from ..bus.images import decode_image
 
 log = logging.getLogger(__name__)
 

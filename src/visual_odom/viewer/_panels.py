@@ -15,7 +15,7 @@ import numpy as np
 import viser
 import viser.uplot
 
-from ..metrics import Alignment
+from ..trajectory.metrics import Alignment
 from ..runtime.controls import SourceStatus, StudentStatus
 from ._trajectories import Pairs
 

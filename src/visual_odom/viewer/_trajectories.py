@@ -16,8 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..trajectory_files import format_tum
-from ..types import StampedPosition
+from ..trajectory.files import format_tum
+from ..types import StampedPose
 
 _IDENTITY_XYZW = (0.0, 0.0, 0.0, 1.0)
 
@@ -75,7 +75,7 @@ class _Track:
         return TrackRead(self.generation, start, points)
 
     def tum(self) -> str:
-        return format_tum(map(StampedPosition, self.stamps, self.positions, self.orientations))
+        return format_tum(map(StampedPose, self.stamps, self.positions, self.orientations))
 
 
 class TrajectoryStore:

@@ -23,10 +23,10 @@ import rclpy.node
 import viser
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
-from .. import topics
-from ..metrics import Alignment, umeyama_alignment
+from ..bus import topics
+from ..trajectory.metrics import Alignment, umeyama_alignment
 from ..runtime.controls import RuntimeControls
-from ..messages import point_to_position, pose_to_position
+from ..bus.messages import point_to_stamped, pose_to_stamped
 from ._controls import MAX_UPLOAD_BYTES, Controls, ask_runtime
 from ._images import JPEG_QUALITY, ImagePanels, placeholder
 from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
@@ -83,26 +83,15 @@ class Viewer:
 
         self._group = MutuallyExclusiveCallbackGroup()
         self._subscriptions = [
-            node.create_subscription(
-                topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, lambda raw: self._images.offer("input", raw),
-                topics.IMAGE_RAW.qos, callback_group=self._group, raw=True,
+            topics.IMAGE_RAW.subscription(
+                node, lambda raw: self._images.offer("input", raw), raw=True, callback_group=self._group
             ),
-            node.create_subscription(
-                topics.IMAGE_DEBUG.msg_type, topics.IMAGE_DEBUG.name, lambda raw: self._images.offer("debug", raw),
-                topics.IMAGE_DEBUG.qos, callback_group=self._group, raw=True,
+            topics.IMAGE_DEBUG.subscription(
+                node, lambda raw: self._images.offer("debug", raw), raw=True, callback_group=self._group
             ),
-            node.create_subscription(
-                topics.GT_POSE.msg_type, topics.GT_POSE.name, self._on_ground_truth,
-                topics.GT_POSE.qos, callback_group=self._group,
-            ),
-            node.create_subscription(
-                topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, self._on_estimate,
-                topics.ESTIMATED_POINT.qos, callback_group=self._group,
-            ),
-            node.create_subscription(
-                topics.LOOP_RATE.msg_type, topics.LOOP_RATE.name, self._on_loop_rate,
-                topics.LOOP_RATE.qos, callback_group=self._group,
-            ),
+            topics.GT_POSE.subscription(node, self._on_ground_truth, callback_group=self._group),
+            topics.ESTIMATED_POINT.subscription(node, self._on_estimate, callback_group=self._group),
+            topics.LOOP_RATE.subscription(node, self._on_loop_rate, callback_group=self._group),
         ]
         controls.add_console_listener(self._console.add_line)
         self._refresher = threading.Thread(target=self._refresh_loop, name="viewer-refresh", daemon=True)
@@ -155,10 +144,10 @@ class Viewer:
 
     # --- bus callbacks: store only
     def _on_ground_truth(self, msg: object) -> None:
-        self._store.add_ground_truth(*pose_to_position(msg))
+        self._store.add_ground_truth(*pose_to_stamped(msg))
 
     def _on_estimate(self, msg: object) -> None:
-        estimate = point_to_position(msg)
+        estimate = point_to_stamped(msg)
         self._store.add_estimate(estimate.stamp_ns, estimate.xyz)
         now = time.monotonic()
         with self._rate_lock:

@@ -8,21 +8,21 @@ from __future__ import annotations
 import numpy as np
 from geometry_msgs.msg import Pose
 
-from .trajectory_files import quat_xyzw_from_rotation
-from .types import StampedPosition, stamp_to_ns
+from ..geometry import quat_xyzw_from_rotation
+from ..types import StampedPose, stamp_to_ns
 
 
-def pose_to_position(msg: object) -> StampedPosition:
-    """A PoseStamped -> StampedPosition (position and orientation) in the same frame."""
+def pose_to_stamped(msg: object) -> StampedPose:
+    """A PoseStamped -> StampedPose (position and orientation) in the same frame."""
     stamp, pose = msg.header.stamp, msg.pose  # type: ignore[attr-defined]
     p, q = pose.position, pose.orientation
-    return StampedPosition(stamp_to_ns(stamp.sec, stamp.nanosec), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+    return StampedPose(stamp_to_ns(stamp.sec, stamp.nanosec), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
 
 
-def point_to_position(msg: object) -> StampedPosition:
-    """A PointStamped -> StampedPosition (identity orientation) in the same frame."""
+def point_to_stamped(msg: object) -> StampedPose:
+    """A PointStamped -> StampedPose (identity orientation) in the same frame."""
     stamp, p = msg.header.stamp, msg.point  # type: ignore[attr-defined]
-    return StampedPosition(stamp_to_ns(stamp.sec, stamp.nanosec), (p.x, p.y, p.z))
+    return StampedPose(stamp_to_ns(stamp.sec, stamp.nanosec), (p.x, p.y, p.z))
 
 
 def pose_message(pose: np.ndarray) -> Pose:

@@ -12,46 +12,14 @@ from collections.abc import Iterable, Sequence
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from .errors import TrajectoryFileError
-from .types import StampedPosition
+from ..errors import TrajectoryFileError
+from ..geometry import quat_xyzw_from_rotation, rotation_from_quat_xyzw
+from ..types import StampedPose
 
 
-def rotation_from_quat_xyzw(quat_xyzw: Sequence[float]) -> np.ndarray:
-    """3×3 rotation matrix of a quaternion (x, y, z, w); normalised first."""
-    x, y, z, w = np.asarray(quat_xyzw, np.float64) / np.linalg.norm(quat_xyzw)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def rotation_vector(rotation: np.ndarray) -> np.ndarray:
-    """Axis times angle (radians, 0 to π) of a 3×3 rotation matrix.
-
-    ``cv2.Rodrigues`` first projects onto the nearest rotation: KITTI prints 7 digits, so its
-    matrices are not exactly orthonormal.
-    """
-    rvec: np.ndarray = cv2.Rodrigues(np.ascontiguousarray(rotation, np.float64))[0].ravel()
-    return rvec
-
-
-def quat_xyzw_from_rotation(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """Unit quaternion (x, y, z, w), w >= 0, of a 3×3 rotation matrix."""
-    rvec = rotation_vector(rotation)
-    angle = float(np.linalg.norm(rvec))
-    if angle == 0.0:
-        return (0.0, 0.0, 0.0, 1.0)
-    x, y, z = rvec / angle * np.sin(angle / 2.0)
-    return (float(x), float(y), float(z), float(np.cos(angle / 2.0)))
-
-
-def pose_of(position: StampedPosition) -> np.ndarray:
+def pose_of(position: StampedPose) -> np.ndarray:
     """4×4 pose of a stamped position (its quaternion gives the orientation)."""
     pose = np.eye(4)
     pose[:3, :3] = rotation_from_quat_xyzw(position.quat_xyzw)
@@ -59,10 +27,10 @@ def pose_of(position: StampedPosition) -> np.ndarray:
     return pose
 
 
-def stamped_position(stamp_ns: int, pose: np.ndarray) -> StampedPosition:
+def stamped_pose(stamp_ns: int, pose: np.ndarray) -> StampedPose:
     """The stamped position of a 4×4 (or 3×4) pose."""
     xyz = np.asarray(pose, np.float64)[:3, 3]
-    return StampedPosition(int(stamp_ns), (float(xyz[0]), float(xyz[1]), float(xyz[2])), quat_xyzw_from_rotation(pose[:3, :3]))
+    return StampedPose(int(stamp_ns), (float(xyz[0]), float(xyz[1]), float(xyz[2])), quat_xyzw_from_rotation(pose[:3, :3]))
 
 
 def _stamp_ns(text: str) -> int:
@@ -86,7 +54,7 @@ def _lines(path: Path) -> list[tuple[int, list[str]]]:
     return [(n, line.split()) for n, line in enumerate(text.splitlines(), 1) if line.strip() and not line.lstrip().startswith("#")]
 
 
-def read_tum(path: str | Path) -> list[StampedPosition]:
+def read_tum(path: str | Path) -> list[StampedPose]:
     """The stamped poses of a TUM file, in file order."""
     path = Path(path)
     positions = []
@@ -102,11 +70,11 @@ def read_tum(path: str | Path) -> list[StampedPosition]:
             raise TrajectoryFileError(
                 f"{path}:{number}: expected 'stamp x y z qx qy qz qw' ({err}); is this a TUM trajectory?"
             ) from err
-        positions.append(StampedPosition(stamp, (x, y, z), (qx, qy, qz, qw)))
+        positions.append(StampedPose(stamp, (x, y, z), (qx, qy, qz, qw)))
     return positions
 
 
-def format_tum(positions: Iterable[StampedPosition]) -> str:
+def format_tum(positions: Iterable[StampedPose]) -> str:
     """Stamped poses as TUM text (stamps in seconds with nanosecond digits), a line each."""
     return "".join(
         " ".join([_format_stamp(p.stamp_ns), *(repr(float(v)) for v in (*p.xyz, *p.quat_xyzw))]) + "\n"
@@ -114,7 +82,7 @@ def format_tum(positions: Iterable[StampedPosition]) -> str:
     )
 
 
-def write_tum(path: str | Path, positions: Iterable[StampedPosition]) -> None:
+def write_tum(path: str | Path, positions: Iterable[StampedPose]) -> None:
     """Write stamped poses as a TUM file."""
     _write(Path(path), format_tum(positions))
 

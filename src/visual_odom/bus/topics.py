@@ -6,9 +6,13 @@ The names are those of the exercise text. Input topics come from a KITTI bag (or
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.callback_groups import CallbackGroup
+from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -16,6 +20,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from sensor_msgs.msg import CameraInfo, Image
+from rclpy.subscription import Subscription
 from std_msgs.msg import Float32
 
 RELIABLE_10 = QoSProfile(
@@ -50,6 +55,23 @@ class Topic(NamedTuple):
         """The ROS type name, e.g. ``sensor_msgs/msg/Image`` (as bags and rosbags name it)."""
         module = self.msg_type.__module__.split(".")[0]
         return f"{module}/msg/{self.msg_type.__name__}"
+
+    def publisher(self, node: Node) -> Publisher:
+        """A publisher of this topic with its QoS (so no call site spells a QoS)."""
+        return node.create_publisher(self.msg_type, self.name, self.qos)
+
+    def subscription(
+        self,
+        node: Node,
+        callback: Callable[[Any], None],
+        *,
+        raw: bool = False,
+        callback_group: CallbackGroup | None = None,
+    ) -> Subscription:
+        """A subscription to this topic with its QoS; ``raw``: the callback gets CDR bytes."""
+        return node.create_subscription(
+            self.msg_type, self.name, callback, self.qos, raw=raw, callback_group=callback_group
+        )
 
 
 # Input: a KITTI bag as recorded, or whatever is published live on these names.

@@ -1,6 +1,6 @@
 """Visual 3D Odometry — your starting file.
 
-Run it:  visual-odom run exercises/visual_odom/template.py --bag BAG   (or --video FILE)
+Run it:  visual-odom run template.py --bag BAG   (or --video FILE)
 
 Coordinates: camera 0's optical frame at frame 0 (x right, y down, z forward, metres), the
 frame of WebGUI.getGT(). The loop runs at 50 Hz and frames come at 10 Hz: getFrameIndex()

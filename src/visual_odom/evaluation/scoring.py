@@ -14,9 +14,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import metrics
-from .trajectory_files import pose_of, write_kitti, write_tum
-from .types import StampedPosition
+from ..trajectory import metrics
+from ..trajectory.files import pose_of, write_kitti, write_tum
+from ..types import StampedPose
 
 METRIC_KEYS = (
     "frames_total",
@@ -33,7 +33,7 @@ METRIC_KEYS = (
 """The keys of ``visual-odom eval --json``, exactly."""
 
 
-def trajectory(positions: Sequence[StampedPosition], with_orientation: bool) -> np.ndarray:
+def trajectory(positions: Sequence[StampedPose], with_orientation: bool) -> np.ndarray:
     """N×4×4 poses, or N×3 positions when the orientations are not known (a HAL estimate is a
     point: the metrics then leave rotation errors out)."""
     if with_orientation:
@@ -42,8 +42,8 @@ def trajectory(positions: Sequence[StampedPosition], with_orientation: bool) -> 
 
 
 def score(
-    estimated: Sequence[StampedPosition],
-    truth: Sequence[StampedPosition],
+    estimated: Sequence[StampedPose],
+    truth: Sequence[StampedPose],
     *,
     with_orientation: bool,
     frames_total: int,
@@ -85,7 +85,7 @@ def format_table(values: dict[str, float | int | None]) -> str:
     return "\n".join(rows)
 
 
-def write_report(out_dir: Path, estimated: Sequence[StampedPosition], truth: Sequence[StampedPosition]) -> None:
+def write_report(out_dir: Path, estimated: Sequence[StampedPose], truth: Sequence[StampedPose]) -> None:
     """``estimated.tum``/``groundtruth.tum``, ``estimated.kitti``/``groundtruth.kitti`` and ``report.png``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     for name, positions in (("estimated", estimated), ("groundtruth", truth)):
@@ -94,7 +94,7 @@ def write_report(out_dir: Path, estimated: Sequence[StampedPosition], truth: Seq
     cv2.imwrite(str(out_dir / "report.png"), report_image(estimated, truth))
 
 
-def report_image(estimated: Sequence[StampedPosition], truth: Sequence[StampedPosition]) -> np.ndarray:
+def report_image(estimated: Sequence[StampedPose], truth: Sequence[StampedPose]) -> np.ndarray:
     """Top view (x right, z up the page) of both trajectories and the position error per frame."""
     est = np.array([p.xyz for p in estimated], dtype=np.float64).reshape(-1, 3)
     ref = np.array([p.xyz for p in truth], dtype=np.float64).reshape(-1, 3)

@@ -23,6 +23,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..geometry import rotation_angle_rad
+
 KITTI_SHORT_SEGMENTS_M: tuple[float, ...] = (25.0, 50.0, 100.0, 200.0)
 """Segment lengths for our 70–216 m sequences (the devkit's 100–800 m exceed them)."""
 KITTI_STEP_FRAMES = 10
@@ -120,14 +122,6 @@ def scale_ratio(estimated: np.ndarray, true: np.ndarray) -> float:
     return path_length_m(estimated) / path_length_m(true)
 
 
-def _rotation_angle_rad(rotation: np.ndarray) -> float:
-    """Angle of a rotation matrix; atan2 keeps small angles accurate where acos does not."""
-    skew = rotation - rotation.T
-    sin_part = 0.5 * float(np.linalg.norm([skew[2, 1], skew[0, 2], skew[1, 0]]))
-    cos_part = 0.5 * (float(np.trace(rotation)) - 1.0)
-    return float(np.arctan2(sin_part, cos_part))
-
-
 def _inverse_pose(pose: np.ndarray) -> np.ndarray:
     """Rigid inverse ``[Rᵀ | -Rᵀt]``, as evo takes it (KITTI's 7-digit rotations are not exactly
     orthonormal, so a general matrix inverse differs slightly)."""
@@ -147,7 +141,7 @@ def _segment_error(
     true_delta = _inverse_pose(true[first]) @ true[last]
     est_delta = _inverse_pose(estimated[first]) @ estimated[last]
     error = _inverse_pose(true_delta) @ est_delta
-    return float(np.linalg.norm(error[:3, 3])), _rotation_angle_rad(error[:3, :3])
+    return float(np.linalg.norm(error[:3, 3])), rotation_angle_rad(error[:3, :3])
 
 
 def _as_4x4(trajectory: np.ndarray) -> np.ndarray:

@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from .errors import ImageEncodingError
-from .types import ns_to_stamp, stamp_to_ns
+from ..errors import ImageEncodingError
+from ..types import ns_to_stamp, stamp_to_ns
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 """rosbags' message definitions; Humble's sensor/geometry messages are identical."""

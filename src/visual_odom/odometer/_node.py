@@ -46,53 +46,41 @@ same parameter given with ``--ros-args -p``.
 
 from __future__ import annotations
 
-import argparse
-import math
-import sys
 import time
-from collections import OrderedDict, deque
+from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-import rclpy
-import rclpy.utilities
-from rclpy._rclpy_pybind11 import RCLError
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float32
 from std_srvs.srv import Trigger
 
-from . import topics
-from .calibration import intrinsics_from_camera_info
-from .dds import configure_middleware, exit_process
-from .errors import VisualOdomError
-from .images import decode_image
-from .odometry import (
-    GroundPlaneParams,
+from ..bus import topics
+from ..bus.images import decode_image
+from ..bus.messages import pose_message
+from ..bus.truth import TruthBuffer
+from ..calibration import intrinsics_from_camera_info
+from ..errors import VisualOdomError
+from ..geometry import rotation_vector
+from ..odometry import (
     GroundPlaneScale,
     GroundTruthScale,
-    MonocularOdometry,
     MotionEstimate,
-    Odometer,
-    OdometryParams,
+    MotionTracker,
     ScalePolicy,
+    TrajectoryEstimator,
     UnitScale,
 )
-from .messages import pose_message, pose_to_position
-from .trajectory_files import rotation_vector
-from .types import CameraIntrinsics, ns_to_stamp
-
-NODE_NAME = "mono_odometer"
-PROG = "visual-odom odometer"
+from ..types import CameraIntrinsics, ns_to_stamp
+from ._parameters import NODE_NAME, PARAMETERS, settings_from
 
 ODOMETRY = topics.Topic("~/odometry", Odometry, topics.RELIABLE_10)
 POSE = topics.Topic("~/pose", PoseStamped, topics.RELIABLE_10)
@@ -104,114 +92,11 @@ INFO_KEYS = (
     "got_lost", "keyframe_changed", "motion_estimate_valid", "num_matches", "num_inliers", "runtime_ms",
     "frame", "stamp_ns",
 )
-SCALES = ("ground", "unit", "gt")
 
 GT_WAIT_S = 0.5
 """With ``scale:=gt``, a frame waits this long for its ground truth (it comes on another topic)."""
 PENDING_MAX = 30
 """Frames held while no camera info (or ground truth) has come; older ones are dropped."""
-_TRUTH_KEPT = 2000
-SHUTDOWN_POLL_S = 0.5
-"""``main`` notices a shut-down context within this time."""
-
-
-class OdometerParameterError(VisualOdomError):
-    """A parameter or flag of the odometer node has a value it cannot use."""
-
-
-class _Spec(NamedTuple):
-    name: str
-    default: Any
-    description: str
-    minimum: float | None = None
-    """Values must be greater than this (None: any value of the type)."""
-
-
-_DEFAULT_ODOMETRY = OdometryParams()
-PARAMETERS = (
-    _Spec("scale", "ground", "where metres come from: ground (camera height over the road plane), "
-          "unit (every motion 1), gt (ground truth on /kitti/gt/pose; unit if there is none)"),
-    _Spec("camera_height", 1.65, "height of the camera above the road, metres (KITTI: 1.65)", 0.0),
-    _Spec("camera_pitch", 0.0, "downward tilt of the optical axis from the road plane, radians"),
-    _Spec("max_features", _DEFAULT_ODOMETRY.max_features, "number of tracks to keep alive", 0),
-    _Spec("bucket_width", _DEFAULT_ODOMETRY.bucket_width, "bucketing cell width, pixels", 0),
-    _Spec("bucket_height", _DEFAULT_ODOMETRY.bucket_height, "bucketing cell height, pixels", 0),
-    _Spec("ransac_iters", _DEFAULT_ODOMETRY.ransac_iters, "essential-matrix RANSAC iterations", 0),
-    _Spec("inlier_threshold", _DEFAULT_ODOMETRY.inlier_threshold, "RANSAC inlier distance, pixels", 0.0),
-    _Spec("motion_threshold", _DEFAULT_ODOMETRY.motion_threshold,
-          "a frame is integrated once the median track moved this far since the keyframe, pixels", 0.0),
-    _Spec("odom_frame_id", topics.WORLD_FRAME_ID, "frame_id of ~/odometry and ~/pose: the optical "
-          "frame of the camera at the first frame (or the last reset)"),
-    _Spec("base_link_frame_id", topics.CAMERA_FRAME_ID, "child_frame_id of ~/odometry: the "
-          "camera's optical frame, whose pose and twist it carries"),
-)
-"""The node's parameters with their defaults; the flag of ``name`` is ``--name-with-dashes``."""
-
-
-def flag_of(name: str) -> str:
-    """The command-line flag of a parameter: ``camera_height`` -> ``--camera-height``."""
-    return "--" + name.replace("_", "-")
-
-
-@dataclass(frozen=True)
-class OdometerSettings:
-    """The node's parameters, checked and grouped by the piece they configure."""
-
-    odometry: OdometryParams
-    ground: GroundPlaneParams
-    scale: str
-    odom_frame_id: str
-    base_link_frame_id: str
-
-
-def settings_from(values: dict[str, Any]) -> OdometerSettings:
-    """Check parameter values (name -> value, every ``PARAMETERS`` name) and group them.
-
-    Integers are accepted for decimal parameters (``-p camera_height:=2``)."""
-    checked: dict[str, Any] = {}
-    for spec in PARAMETERS:
-        value = values[spec.name]
-        checked[spec.name] = _checked(spec, value)
-    if checked["scale"] not in SCALES:
-        raise OdometerParameterError(_bad("scale", checked["scale"], f"one of {', '.join(SCALES)}"))
-    for name in ("odom_frame_id", "base_link_frame_id"):
-        if not checked[name]:
-            raise OdometerParameterError(_bad(name, "", "a non-empty frame id"))
-    if checked["odom_frame_id"] == checked["base_link_frame_id"]:
-        raise OdometerParameterError(
-            f"parameters odom_frame_id and base_link_frame_id are both {checked['odom_frame_id']!r}; "
-            "give the child frame another name"
-        )
-    if abs(checked["camera_pitch"]) >= math.pi / 2:
-        raise OdometerParameterError(_bad("camera_pitch", checked["camera_pitch"], "an angle within ±π/2 (radians)"))
-    odometry_fields = ("max_features", "bucket_width", "bucket_height", "ransac_iters", "inlier_threshold", "motion_threshold")
-    try:
-        odometry = OdometryParams(**{name: checked[name] for name in odometry_fields})
-        ground = GroundPlaneParams(camera_height_m=checked["camera_height"], camera_pitch_rad=checked["camera_pitch"])
-    except VisualOdomError as err:  # cross-field checks of the library
-        raise OdometerParameterError(f"odometer parameters: {err}") from err
-    return OdometerSettings(odometry, ground, checked["scale"], checked["odom_frame_id"], checked["base_link_frame_id"])
-
-
-def _checked(spec: _Spec, value: Any) -> Any:
-    kind = type(spec.default)
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if type(value) is not kind:
-        expected = {float: "a number", int: "an integer", str: "a string"}[kind]
-        raise OdometerParameterError(_bad(spec.name, value, expected))
-    if kind is float and not math.isfinite(value):
-        raise OdometerParameterError(_bad(spec.name, value, "a finite number"))
-    if spec.minimum is not None and not value > spec.minimum:
-        raise OdometerParameterError(_bad(spec.name, value, "positive"))
-    return value
-
-
-def _bad(name: str, value: object, expected: str) -> str:
-    return (
-        f"parameter {name} must be {expected}, not {value!r}; "
-        f"set it with {flag_of(name)} VALUE or --ros-args -p {name}:=VALUE"
-    )
 
 
 class _TruthScale:
@@ -248,8 +133,8 @@ class _Keyframe(NamedTuple):
     pose: np.ndarray
 
 
-class MonoOdometer(Node):
-    """The reference ``Odometer`` on the image topic; see the module text for its interface.
+class OdometerNode(Node):
+    """The reference ``TrajectoryEstimator`` on the image topic; see the module text for its interface.
 
     Every callback runs in the node's default (mutually exclusive) callback group, and none of
     them blocks, so any executor serves it.
@@ -272,11 +157,10 @@ class MonoOdometer(Node):
         self.settings = settings_from(values)
 
         self._intrinsics: CameraIntrinsics | None = None
-        self._odometer: Odometer | None = None
+        self._odometer: TrajectoryEstimator | None = None
         self._truth_scale: _TruthScale | None = None
         self._pending: deque[_Held] = deque()
-        self._truth: OrderedDict[int, tuple[float, float, float]] = OrderedDict()
-        self._latest_truth_ns: int | None = None
+        self._truth = TruthBuffer()
         self._shape: tuple[int, ...] | None = None
         self._last_stamp_ns: int | None = None
         self._keyframe: _Keyframe | None = None
@@ -284,27 +168,17 @@ class MonoOdometer(Node):
         self._lost = False
         self._warned: set[str] = set()
 
-        self.create_subscription(
-            topics.IMAGE_RAW.msg_type, topics.IMAGE_RAW.name, self._on_image, topics.IMAGE_RAW.qos, raw=True
-        )
-        self.create_subscription(
-            topics.CAMERA_INFO.msg_type, topics.CAMERA_INFO.name, self._on_camera_info, topics.CAMERA_INFO.qos
-        )
+        topics.IMAGE_RAW.subscription(self, self._on_image, raw=True)
+        topics.CAMERA_INFO.subscription(self, self._on_camera_info)
         if self.settings.scale == "gt":
-            self.create_subscription(topics.GT_POSE.msg_type, topics.GT_POSE.name, self._on_truth, topics.GT_POSE.qos)
+            topics.GT_POSE.subscription(self, self._on_truth)
             self.create_timer(0.05, self._drain)  # a frame's wait for its ground truth ends
-        self._odometry_pub = self.create_publisher(ODOMETRY.msg_type, ODOMETRY.name, ODOMETRY.qos)
-        self._pose_pub = self.create_publisher(POSE.msg_type, POSE.name, POSE.qos)
-        self._info_pub = self.create_publisher(INFO.msg_type, INFO.name, INFO.qos)
-        self._estimated_pose_pub = self.create_publisher(
-            topics.ESTIMATED_POSE.msg_type, topics.ESTIMATED_POSE.name, topics.ESTIMATED_POSE.qos
-        )
-        self._estimated_point_pub = self.create_publisher(
-            topics.ESTIMATED_POINT.msg_type, topics.ESTIMATED_POINT.name, topics.ESTIMATED_POINT.qos
-        )
-        self._processing_pub = self.create_publisher(
-            topics.PROCESSING_TIME.msg_type, topics.PROCESSING_TIME.name, topics.PROCESSING_TIME.qos
-        )
+        self._odometry_pub = ODOMETRY.publisher(self)
+        self._pose_pub = POSE.publisher(self)
+        self._info_pub = INFO.publisher(self)
+        self._estimated_pose_pub = topics.ESTIMATED_POSE.publisher(self)
+        self._estimated_point_pub = topics.ESTIMATED_POINT.publisher(self)
+        self._processing_pub = topics.PROCESSING_TIME.publisher(self)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         s = self.settings
         self.get_logger().info(
@@ -341,11 +215,7 @@ class MonoOdometer(Node):
         self._drain()
 
     def _on_truth(self, msg: Any) -> None:
-        truth = pose_to_position(msg)
-        self._truth[truth.stamp_ns] = truth.xyz
-        while len(self._truth) > _TRUTH_KEPT:
-            self._truth.popitem(last=False)
-        self._latest_truth_ns = truth.stamp_ns  # the last to come, not the largest: a restarted bag goes back
+        self._truth.add(msg)
         self._drain()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -376,7 +246,8 @@ class MonoOdometer(Node):
     def _truth_ready(self, stamp_ns: int, arrived: float) -> bool:
         if self.settings.scale != "gt" or (self._odometer is not None and self._truth_scale is None):
             return True  # no ground truth needed (or none was there when the odometry started)
-        if stamp_ns in self._truth or (self._latest_truth_ns is not None and self._latest_truth_ns > stamp_ns):
+        latest = self._truth.latest_stamp_ns
+        if stamp_ns in self._truth or (latest is not None and latest > stamp_ns):
             return True  # it came, or it will not (ground truth comes in stamp order)
         if self._odometer is not None and not self._truth and self.count_publishers(topics.GT_POSE.name) == 0:
             return True  # nobody publishes any (the first frame waits anyway: discovery may lag)
@@ -386,8 +257,9 @@ class MonoOdometer(Node):
         start = time.perf_counter()
         self._start_over_if_needed(stamp_ns, image.shape)
         odometer = self._odometer or self._new_odometer()
-        if self._truth_scale is not None and stamp_ns in self._truth:
-            self._truth_scale.positions[self._frame] = self._truth[stamp_ns]
+        truth = self._truth.get(stamp_ns)
+        if self._truth_scale is not None and truth is not None:
+            self._truth_scale.positions[self._frame] = truth
         motion, pose = odometer.process(image)
         self._frame += 1
         twist = self._twist(motion, stamp_ns, pose)
@@ -412,7 +284,7 @@ class MonoOdometer(Node):
         if self._odometer is None:
             self.reset()
 
-    def _new_odometer(self) -> Odometer:
+    def _new_odometer(self) -> TrajectoryEstimator:
         assert self._intrinsics is not None
         scale: ScalePolicy
         self._truth_scale = None
@@ -426,7 +298,7 @@ class MonoOdometer(Node):
             scale = GroundPlaneScale(self.settings.ground)
         else:
             scale = UnitScale()
-        self._odometer = Odometer(MonocularOdometry(self._intrinsics, self.settings.odometry), scale)
+        self._odometer = TrajectoryEstimator(MotionTracker(self._intrinsics, self.settings.odometry), scale)
         return self._odometer
 
     def _twist(self, motion: MotionEstimate, stamp_ns: int, pose: np.ndarray) -> Twist:
@@ -518,81 +390,3 @@ def _flag(value: bool) -> str:
     return "true" if value else "false"
 
 
-# --- command line
-class _ArgumentParser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise OdometerParameterError(f"{message}; see {PROG} --help")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _ArgumentParser(
-        prog=PROG,
-        description="The reference monocular visual odometry as a ROS 2 node (like viso2_ros mono_odometer).",
-        epilog=(
-            "Every flag sets the ROS parameter of the same name with _ for - (--camera-height is "
-            "camera_height); parameters can also be given as --ros-args -p camera_height:=1.65, and "
-            "a flag wins over the same -p. Topics: ~/odometry, ~/pose, ~/info, /webgui/estimated_point "
-            "and /webgui/estimated_pose; service ~/reset_pose (std_srvs/Trigger). Node name: "
-            f"{NODE_NAME} (--ros-args -r __node:=NAME to rename)."
-        ),
-    )
-    for spec in PARAMETERS:
-        kind = type(spec.default)
-        choices = SCALES if spec.name == "scale" else None
-        parser.add_argument(
-            flag_of(spec.name), dest=spec.name, type=kind, choices=choices, default=None,
-            metavar=None if choices else spec.name.upper(),
-            help=f"{spec.description} (default {spec.default})",
-        )
-    return parser
-
-
-def parameter_overrides_from(argv: Sequence[str]) -> list[Parameter]:
-    """The parameters the flags among ``argv`` set (ROS arguments are left to rclpy)."""
-    try:
-        plain = rclpy.utilities.remove_ros_args([PROG, *argv])[1:]
-    except RuntimeError as err:  # rclpy's RCLInvalidROSArgsError
-        raise OdometerParameterError(f"bad --ros-args: {str(err).split(', at ')[0]}") from err
-    args = build_parser().parse_args(plain)
-    return [Parameter(name, value=value) for name, value in vars(args).items() if value is not None]
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``visual-odom odometer ARGS``: spin the node until Ctrl-C or SIGTERM; 1 on a bad parameter."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        overrides = parameter_overrides_from(argv)
-    except SystemExit as exit_:  # --help
-        return exit_.code if isinstance(exit_.code, int) else 0
-    except VisualOdomError as err:
-        print(f"{PROG}: error: {err}", file=sys.stderr)
-        return 1
-    configure_middleware()
-    rclpy.init(args=[PROG, *argv])
-    node = None
-    code = 0
-    try:
-        node = MonoOdometer(parameter_overrides=overrides)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            # Bounded waits: rclpy's SIGTERM handler can wake a waiting executor just before it
-            # shuts the context down, leaving an unbounded spin() asleep for good.
-            executor.spin_once(timeout_sec=SHUTDOWN_POLL_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        if rclpy.ok():  # not the shutdown racing our wait set: a real failure
-            raise
-    except VisualOdomError as err:
-        print(f"{PROG}: error: {err}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
-
-
-if __name__ == "__main__":
-    exit_process(main())

@@ -1,6 +1,6 @@
 """Reference solution (HAL): the project's monocular odometry, with a swappable scale policy.
 
-    visual-odom run exercises/visual_odom/reference.py --bag BAG [-- --scale gt|ground|unit]
+    visual-odom run reference.py --bag BAG [-- --scale gt|ground|unit]
     visual-odom eval BAG                       # runs this file in lockstep and prints metrics
 
 --scale gt      per-frame scale from the ground truth (the classroom standard; default)
@@ -15,27 +15,16 @@ import cv2
 
 import Frequency
 import WebGUI
-from visual_odom.odometry import (
-    GroundPlaneParams,
-    GroundPlaneScale,
-    GroundTruthScale,
-    MonocularOdometry,
-    Odometer,
-    UnitScale,
-)
+from visual_odom.odometry import SCALE_NAMES, GroundPlaneParams, MotionTracker, TrajectoryEstimator, scale_policy
 
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-parser.add_argument("--scale", choices=["gt", "ground", "unit"], default="gt")
+parser.add_argument("--scale", choices=SCALE_NAMES, default="gt")
 parser.add_argument("--camera-height", type=float, default=1.65, help="metres above the road (KITTI: 1.65)")
 parser.add_argument("--camera-pitch", type=float, default=0.0, help="downward tilt, radians")
 args = parser.parse_args()
 
 true_positions = {}  # odometry frame -> ground-truth xyz, as it arrives with each frame
-policies = {
-    "gt": lambda: GroundTruthScale(true_positions),
-    "ground": lambda: GroundPlaneScale(GroundPlaneParams(args.camera_height, args.camera_pitch)),
-    "unit": UnitScale,
-}
+ground = GroundPlaneParams(args.camera_height, args.camera_pitch)
 odometer = None
 frame, last, lost = 0, -1, False
 
@@ -49,7 +38,7 @@ while True:
             if scale == "gt" and truth is None:
                 print("no ground truth with this input: using --scale unit")
                 scale = "unit"
-            odometer = Odometer(MonocularOdometry(WebGUI.getCameraMatrix()), policies[scale]())
+            odometer = TrajectoryEstimator(MotionTracker(WebGUI.getCameraMatrix()), scale_policy(scale, true_positions_m=true_positions, ground=ground))
         if truth is not None:
             true_positions[frame] = truth
         motion, pose = odometer.process(image)

@@ -1,6 +1,6 @@
 """Visual 3D Odometry as a plain ROS 2 node — your starting file.
 
-Run it:  visual-odom run exercises/visual_odom/ros2_direct_template.py --bag BAG
+Run it:  visual-odom run ros2_direct_template.py --bag BAG
 (or on its own with `python ros2_direct_template.py` beside a `visual-odom serve --bag BAG`).
 
 It receives every frame on /visual_odom/image_raw (bgr8) and the intrinsics on
@@ -15,7 +15,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
-from visual_odom import topics
+from visual_odom.bus import topics
 
 
 class OdometryNode(Node):
