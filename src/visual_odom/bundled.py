@@ -5,10 +5,9 @@ Found through the package, so an installed wheel has them as a checkout does.
 
 from __future__ import annotations
 
-from importlib.resources import files
 from pathlib import Path
 
-_PACKAGE = Path(str(files("visual_odom")))
+_PACKAGE = Path(__file__).resolve().parent
 
 EXERCISES = _PACKAGE / "exercises"
 """template.py (HAL), ros2_direct_template.py, reference.py, reference_ros2.py."""

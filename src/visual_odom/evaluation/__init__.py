@@ -1,0 +1,1 @@
+"""Scoring a solution: run it in lockstep, compare with the ground truth, report."""

@@ -1,0 +1,1 @@
+"""Trajectories without ROS: metrics (pure functions) and trajectory files (TUM, KITTI)."""
