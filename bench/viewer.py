@@ -2,7 +2,7 @@
 
 Runs ``visual-odom run STUDENT --bag BAG --lockstep`` on the fixture bag (100 frames),
 alternately with ``--no-gui`` and with the viewer plus one headless chromium showing the page,
-``--repeats`` times each. STUDENT is exercises/visual_odom/template.py plus one line that logs
+``--repeats`` times each. STUDENT is the bundled template.py plus one line that logs
 when it takes each new frame, so throughput (frames per second over one pass of the bag) is
 measured where the student sees it, with no extra node on the bus. With the viewer, the
 measured pass is started from the page (Restart) once the browser shows frames and the first
@@ -33,8 +33,9 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
 from visual_odom.bagtools import kitti_to_bag  # noqa: E402
+from visual_odom.bundled import EXERCISES  # noqa: E402
 
-TEMPLATE = REPO / "exercises" / "visual_odom" / "template.py"
+TEMPLATE = EXERCISES / "template.py"
 FIXTURE = REPO / "fixtures" / "kitti00_100f"
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [

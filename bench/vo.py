@@ -18,10 +18,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from visual_odom.trajectory import metrics
 from visual_odom.calibration import load_calibration
-from visual_odom.odometry import GroundPlaneParams, GroundPlaneScale, GroundTruthScale, MotionTracker
-from visual_odom.odometry import PoseIntegrator, ScalePolicy, UnitScale
+from visual_odom.odometry import (
+    GroundPlaneParams,
+    GroundPlaneScale,
+    GroundTruthScale,
+    MotionTracker,
+    PoseIntegrator,
+    ScalePolicy,
+    UnitScale,
+)
+from visual_odom.trajectory import metrics
 from visual_odom.trajectory.files import read_kitti
 
 REPO = Path(__file__).resolve().parents[1]

@@ -9,8 +9,8 @@ from typing import Literal
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from visual_odom.bus import topics
 from visual_odom.bagtools.reader import bag_qos
+from visual_odom.bus import topics
 from visual_odom.bus.images import TYPESTORE
 
 POSE_TOPIC = topics.GT_POSE.name
@@ -56,9 +56,7 @@ def write_bag(
             )
             writer.write(pose_conn, pose_stamp_ns(k), TYPESTORE.serialize_cdr(msg, POSE_TYPE))
         text = types[TEXT_TYPE](data="hello")
-        writer.write(
-            text_conn, pose_stamp_ns(count // 2) + 1, TYPESTORE.serialize_cdr(text, TEXT_TYPE)
-        )
+        writer.write(text_conn, pose_stamp_ns(count // 2) + 1, TYPESTORE.serialize_cdr(text, TEXT_TYPE))
     return path
 
 

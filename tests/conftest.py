@@ -13,7 +13,7 @@ import pytest
 os.environ["ROS_DOMAIN_ID"] = os.environ.get("VISUAL_ODOM_TEST_DOMAIN", str(1 + os.getpid() % 100))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
-from visual_odom.bus.dds import configure_middleware  # noqa: E402
+from visual_odom.bus.dds import configure_middleware
 
 configure_middleware()
 
@@ -21,6 +21,8 @@ REPO = Path(__file__).resolve().parents[1]
 FIXTURES = REPO / "fixtures"
 KITTI_FIXTURE = FIXTURES / "kitti00_100f"
 VIDEO_FIXTURE = FIXTURES / "kitti00_40f.mp4"
+SHARED_DATA = REPO.parent / "shared" / "data"
+"""The project's shared data (read-only, beside the repository; absent in a bare clone)."""
 
 
 @pytest.fixture(scope="session")
@@ -37,6 +39,7 @@ def run_cli(*args: object, timeout: float = 120) -> subprocess.CompletedProcess[
     """``visual-odom ARGS`` as a user runs it, in a child process on this session's domain."""
     return subprocess.run(
         [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
+        check=False,
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -81,7 +84,10 @@ def start_cli(*args: object) -> subprocess.Popen[str]:
     """``visual-odom ARGS`` in the background; stop it with ``stop_cli``."""
     return subprocess.Popen(
         [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=os.environ.copy(),
     )
 
 
@@ -107,8 +113,12 @@ def wait_until(predicate, timeout: float = 20.0) -> bool:  # type: ignore[no-unt
 CHROMIUM = "/usr/bin/chromium"
 """Debian's browser; `make test` installs it. Never a downloaded one."""
 CHROMIUM_ARGS = [
-    "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
 ]
 
 
@@ -123,3 +133,13 @@ def browser():  # type: ignore[no-untyped-def]
         launched = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield launched
         launched.close()
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """``browser`` on every test that drives chromium; ``slow`` on those and on the real CLI
+    end to end (``pytest -m "not slow"`` is the fast part, a few seconds)."""
+    for item in items:
+        fixtures = getattr(item, "fixturenames", ())
+        if "browser" in fixtures:
+            item.add_marker(pytest.mark.browser)
+            item.add_marker(pytest.mark.slow)

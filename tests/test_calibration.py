@@ -7,6 +7,7 @@ import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import CameraInfo
 
+from visual_odom.bus.images import TYPESTORE
 from visual_odom.calibration import (
     KITTI_EXERCISE_INTRINSICS,
     estimate_intrinsics,
@@ -14,7 +15,6 @@ from visual_odom.calibration import (
     load_calibration,
 )
 from visual_odom.errors import CalibrationError
-from visual_odom.bus.images import TYPESTORE
 
 CAMERA_CALIBRATION_YAML = """\
 image_width: 640
@@ -68,9 +68,7 @@ def test_camera_info_yaml(tmp_path: Path, text: str) -> None:
         pytest.param("{{{ not yaml", "neither a KITTI calib.txt", id="not-yaml"),
         pytest.param("k: [0, 0, 0, 0, 0, 0, 0, 0, 0]\n", "not a calibrated 3x3 K", id="zero-k"),
         pytest.param("k: [1, 0, 0, 0, 1, 0, 0, 0]\n", "not a calibrated 3x3 K", id="eight-numbers"),
-        pytest.param(
-            "k: [1, 0, 0, 0, 1, 0, 0, 0, 1]\nwidth: wide\n", "not numeric", id="bad-width"
-        ),
+        pytest.param("k: [1, 0, 0, 0, 1, 0, 0, 0, 1]\nwidth: wide\n", "not numeric", id="bad-width"),
     ],
 )
 def test_bad_calibration_files(tmp_path: Path, text: str, match: str) -> None:
@@ -88,9 +86,7 @@ def test_missing_calibration_file(tmp_path: Path) -> None:
 
 def test_from_rclpy_and_rosbags_camera_info() -> None:
     rclpy_msg = CameraInfo(width=640, height=480, k=[500.5, 0, 320.25, 0, 501.5, 240.75, 0, 0, 1])
-    rosbags_msg = TYPESTORE.deserialize_cdr(
-        serialize_message(rclpy_msg), "sensor_msgs/msg/CameraInfo"
-    )
+    rosbags_msg = TYPESTORE.deserialize_cdr(serialize_message(rclpy_msg), "sensor_msgs/msg/CameraInfo")
     assert tuple(intrinsics_from_camera_info(rclpy_msg)) == WEBCAM
     assert tuple(intrinsics_from_camera_info(rosbags_msg)) == WEBCAM
 

@@ -44,7 +44,12 @@ def test_show_image_rejects_what_it_cannot_show(image: object, error: type, matc
 
 @pytest.mark.parametrize(
     ("point", "match"),
-    [([1, 2], "exactly 3"), ([1, 2, 3, 4], "exactly 3"), ([1, float("nan"), 3], "non-finite"), (["a", 1, 2], "numbers")],
+    [
+        ([1, 2], "exactly 3"),
+        ([1, 2, 3, 4], "exactly 3"),
+        ([1, float("nan"), 3], "non-finite"),
+        (["a", 1, 2], "numbers"),
+    ],
 )
 def test_estimated_point_must_be_three_finite_numbers(point: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -70,15 +75,20 @@ while True:
 """
 
 
+@pytest.mark.slow
 def test_debug_images_and_loop_rate_reach_the_bus(video_file: Path, tmp_path: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
     debug: list[Image] = []
     rates: list[float] = []
     ros_node.create_subscription(Image, topics.IMAGE_DEBUG.name, debug.append, topics.IMAGE_DEBUG.qos)
-    ros_node.create_subscription(Float32, topics.LOOP_RATE.name, lambda m: rates.append(m.data), topics.LOOP_RATE.qos)
+    ros_node.create_subscription(
+        Float32, topics.LOOP_RATE.name, lambda m: rates.append(m.data), topics.LOOP_RATE.qos
+    )
     student = tmp_path / "student.py"
     student.write_text(VIDEO_STUDENT)
     # paced (4 s), so that our reader has matched the student's writers well before the end
-    result = run_cli("run", student, "--video", video_file, "--rate", "1", "--no-gui", "--out", tmp_path / "out")
+    result = run_cli(
+        "run", student, "--video", video_file, "--rate", "1", "--no-gui", "--out", tmp_path / "out"
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "refused: showImage takes a numpy array" in result.stdout
     estimated = np.loadtxt(tmp_path / "out" / "estimated.tum")
@@ -123,22 +133,37 @@ def _image(encoding: str, stamp_ns: int, value: int) -> Image:
     return msg
 
 
+@pytest.mark.slow
 def test_live_input_decodes_every_encoding_and_skips_bad_ones(tmp_path: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
     estimates: dict[int, tuple[float, float, float]] = {}
     arrived = threading.Condition()
 
     def on_estimate(msg: PointStamped) -> None:
         with arrived:
-            estimates[stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)] = (msg.point.x, msg.point.y, msg.point.z)
+            estimates[stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)] = (
+                msg.point.x,
+                msg.point.y,
+                msg.point.z,
+            )
             arrived.notify_all()
 
-    ros_node.create_subscription(PointStamped, topics.ESTIMATED_POINT.name, on_estimate, topics.ESTIMATED_POINT.qos)
-    publisher = ros_node.create_publisher(Image, topics.KITTI_IMAGE.name, 10)  # RELIABLE, into a BEST_EFFORT reader
+    ros_node.create_subscription(
+        PointStamped, topics.ESTIMATED_POINT.name, on_estimate, topics.ESTIMATED_POINT.qos
+    )
+    publisher = ros_node.create_publisher(
+        Image, topics.KITTI_IMAGE.name, 10
+    )  # RELIABLE, into a BEST_EFFORT reader
     student = tmp_path / "live.py"
     student.write_text(LIVE_STUDENT)
     runner = start_cli("run", student, "--live", "--no-gui")
     try:
-        assert wait_until(lambda: publisher.get_subscription_count() > 0 and ros_node.count_subscribers(topics.IMAGE_RAW.name) > 0, 30)
+        assert wait_until(
+            lambda: (
+                publisher.get_subscription_count() > 0
+                and ros_node.count_subscribers(topics.IMAGE_RAW.name) > 0
+            ),
+            30,
+        )
         for k, encoding in enumerate(["yuv422", *ENCODINGS, "yuv422"]):
             stamp = 1_000_000_000 * (k + 1)
             message = _image(encoding, stamp, value=40 + k)

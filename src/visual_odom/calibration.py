@@ -54,9 +54,7 @@ def _read_text(path: Path) -> str:
     try:
         return path.read_text()
     except (OSError, UnicodeDecodeError) as err:
-        raise CalibrationError(
-            f"cannot read calibration file {path}: {err}; check the path"
-        ) from err
+        raise CalibrationError(f"cannot read calibration file {path}: {err}; check the path") from err
 
 
 def _parse_p0(text: str, path: Path) -> np.ndarray:

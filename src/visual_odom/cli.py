@@ -10,8 +10,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import commands
-from .bus.dds import exit_process
 from .bundled import REFERENCE
+from .bus.dds import exit_process
 from .errors import VisualOdomError
 from .odometry import SCALE_NAMES
 

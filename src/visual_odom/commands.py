@@ -5,21 +5,23 @@ from __future__ import annotations
 import json
 import logging
 import time
-from pathlib import Path
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NamedTuple
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.utilities import ok as rclpy_ok
+from rclpy.utilities import try_shutdown as rclpy_try_shutdown
 
-from .bundled import DEMO_SEQUENCE, REFERENCE
-from .evaluation import scoring as evaluation
-from .bus import topics
 from .bagtools import format_info, kitti_to_bag
+from .bundled import DEMO_SEQUENCE, REFERENCE
+from .bus import topics
 from .bus.dds import configure_middleware
 from .calibration import load_calibration
 from .errors import VisualOdomError
+from .evaluation import scoring as evaluation
 from .odometer import PROG, OdometerNode, parameter_overrides_from
 from .runtime.runtime import Runtime
 from .runtime.student import check_student_file
@@ -217,17 +219,17 @@ def odometer(argv: Sequence[str]) -> int:
         node = OdometerNode(parameter_overrides=overrides)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy_ok():
             # Bounded waits: rclpy's SIGTERM handler can wake a waiting executor just before it
             # shuts the context down, leaving an unbounded spin() asleep for good.
             executor.spin_once(timeout_sec=SHUTDOWN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:
-        if rclpy.ok():  # not the shutdown racing our wait set: a real failure
+        if rclpy_ok():  # not the shutdown racing our wait set: a real failure
             raise
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy_try_shutdown()
     return 0

@@ -17,19 +17,19 @@ import numpy as np
 import rclpy
 import rclpy.utilities
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rclpy.context import Context
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from std_msgs.msg import Float32
 
 from .bus import topics
-from .calibration import intrinsics_from_camera_info
 from .bus.dds import configure_middleware
-from .errors import HalError
 from .bus.images import decode_image, encode_image
 from .bus.messages import pose_message
 from .bus.truth import TruthBuffer
+from .calibration import intrinsics_from_camera_info
+from .errors import HalError
 from .types import ns_to_stamp
 
 _GT_WAIT_S = 0.2
@@ -52,8 +52,9 @@ def init_rclpy() -> None:
     """Initialise rclpy's default context once, the way importing WebGUI promises."""
     configure_middleware()
     if rclpy.utilities.g_default_context is None:
-        rclpy.utilities.g_default_context = _SharedDefaultContext()
-    if not rclpy.ok():
+        # rclpy annotates its lazily made default context as always None.
+        rclpy.utilities.g_default_context = _SharedDefaultContext()  # type: ignore[assignment]
+    if not rclpy.utilities.ok():
         rclpy.init()
 
 
@@ -108,7 +109,7 @@ class HalClient:
     def _spin(self) -> None:
         try:
             self._executor.spin()
-        except Exception:  # context shut down at interpreter exit
+        except (ExternalShutdownException, RCLError):  # context shut down at interpreter exit
             pass
 
     # --- bus callbacks: store, never compute
@@ -192,7 +193,7 @@ class HalClient:
         msg = PoseStamped(pose=pose_message(matrix))
         self._stamp(msg.header)
         self._pose_pub.publish(msg)
-        self.show_estimated_point(matrix[:3, 3])
+        self.show_estimated_point([float(v) for v in matrix[:3, 3]])
 
     def _stamp(self, header: object) -> None:
         header.stamp.sec, header.stamp.nanosec = ns_to_stamp(self._stamp_ns())  # type: ignore[attr-defined]
@@ -218,7 +219,9 @@ def as_display_image(image: object) -> np.ndarray:
         converted = image
     elif np.issubdtype(image.dtype, np.floating):
         if not np.all(np.isfinite(image)) or image.min() < 0.0 or image.max() > 1.0:
-            raise ValueError("showImage takes float images with values in [0, 1]; scale yours or convert to uint8")
+            raise ValueError(
+                "showImage takes float images with values in [0, 1]; scale yours or convert to uint8"
+            )
         converted = (image * 255.0 + 0.5).astype(np.uint8)
     else:
         raise TypeError(f"showImage takes uint8 or float images in [0, 1], got dtype {image.dtype}")

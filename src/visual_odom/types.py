@@ -13,7 +13,7 @@ import numpy as np
 class Frame(NamedTuple):
     """One input image, as every source yields it."""
 
-    index: int
+    number: int
     """0-based position in the source (restarts at 0 when the source restarts)."""
     stamp_ns: int
     """Header stamp of the frame, nanoseconds."""
@@ -42,9 +42,7 @@ class CameraIntrinsics(NamedTuple):
     @property
     def matrix(self) -> np.ndarray:
         """The 3×3 camera matrix K."""
-        return np.array(
-            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]], dtype=np.float64
-        )
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]], dtype=np.float64)
 
 
 def stamp_to_ns(sec: int, nanosec: int) -> int:

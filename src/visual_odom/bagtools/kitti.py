@@ -45,10 +45,11 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from ruamel.yaml import YAML
 
 from ..bus import topics
-from ..calibration import read_kitti_projection
-from ..errors import BagError, CalibrationError, KittiError
 from ..bus.images import TYPESTORE, encode_image, header
+from ..calibration import read_kitti_projection
+from ..errors import BagError, CalibrationError, KittiError, TrajectoryFileError
 from ..geometry import quat_xyzw_from_rotation
+from ..trajectory.files import read_kitti
 from .reader import bag_qos
 
 HUMBLE_METADATA_VERSION = 5
@@ -61,30 +62,30 @@ _Point = TYPESTORE.types["geometry_msgs/msg/Point"]
 _Quaternion = TYPESTORE.types["geometry_msgs/msg/Quaternion"]
 
 
-def _read_table(path: Path, columns: int) -> np.ndarray:
-    """The rows of a whitespace-separated KITTI text file, ``columns`` numbers each."""
-    try:
-        table = np.loadtxt(path, dtype=np.float64, ndmin=2)
-    except (OSError, ValueError) as err:
-        raise KittiError(
-            f"cannot read {path} ({err}); restore it from the KITTI odometry data"
-        ) from err
-    if table.shape[0] == 0 or table.shape[1] != columns:
-        raise KittiError(
-            f"{path} has {table.shape[0]} rows of {table.shape[1]} numbers, expected rows of "
-            f"{columns}; restore it from the KITTI odometry data"
-        )
-    return table
-
-
-def read_kitti_poses(path: str | Path) -> np.ndarray:
-    """(N, 3, 4) poses ``[R|t]``: camera 0 at frame k -> camera 0 at frame 0 (metres)."""
-    return _read_table(Path(path), 12).reshape(-1, 3, 4)
-
-
 def read_kitti_times(path: str | Path) -> np.ndarray:
     """(N,) frame times in seconds since the start of the sequence."""
-    return _read_table(Path(path), 1)[:, 0]
+    path = Path(path)
+    try:
+        times = np.loadtxt(path, dtype=np.float64, ndmin=2)
+    except (OSError, ValueError) as err:
+        raise KittiError(f"cannot read {path} ({err}); restore it from the KITTI odometry data") from err
+    if times.shape[0] == 0 or times.shape[1] != 1:
+        raise KittiError(
+            f"{path} has {times.shape[0]} rows of {times.shape[1]} numbers, expected one time a line; "
+            "restore it from the KITTI odometry data"
+        )
+    return times[:, 0]
+
+
+def _read_poses(path: Path) -> np.ndarray:
+    """(N, 3, 4) poses ``[R|t]``: camera 0 at frame k -> camera 0 at frame 0 (metres)."""
+    try:
+        poses = read_kitti(path)
+    except TrajectoryFileError as err:
+        raise KittiError(f"{err}; restore it from the KITTI odometry data") from err
+    if len(poses) == 0:
+        raise KittiError(f"{path} holds no poses; restore it from the KITTI odometry data")
+    return poses[:, :3, :]
 
 
 def _camera_info(p0: np.ndarray, width: int, height: int, stamp_ns: int) -> bytes:
@@ -124,7 +125,7 @@ def _read_sequence(seq: Path) -> tuple[list[Path], np.ndarray, np.ndarray, np.nd
         )
     images = sorted(image_dir.glob("*.png"))
     times = read_kitti_times(seq / "times.txt")
-    poses = read_kitti_poses(seq / "poses.txt")
+    poses = _read_poses(seq / "poses.txt")
     if not len(images) == len(times) == len(poses):
         raise KittiError(
             f"{seq}: image_0/ has {len(images)} PNGs, times.txt {len(times)} lines and poses.txt "
@@ -200,9 +201,7 @@ def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = 
     return out
 
 
-def _write_bag(
-    out: Path, images: list[Path], times: np.ndarray, poses: np.ndarray, p0: np.ndarray
-) -> None:
+def _write_bag(out: Path, images: list[Path], times: np.ndarray, poses: np.ndarray, p0: np.ndarray) -> None:
     with Writer(out, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
 
         def connect(topic: topics.Topic, offered: QoSProfile) -> Connection:
@@ -221,7 +220,5 @@ def _write_bag(
             image = _read_png(png)
             height, width = image.shape
             writer.write(info_conn, stamp_ns, _camera_info(p0, width, height, stamp_ns))
-            writer.write(
-                image_conn, stamp_ns, encode_image(image, stamp_ns, topics.CAMERA_FRAME_ID)
-            )
+            writer.write(image_conn, stamp_ns, encode_image(image, stamp_ns, topics.CAMERA_FRAME_ID))
             writer.write(pose_conn, stamp_ns, _pose(pose, stamp_ns))

@@ -29,9 +29,9 @@ from rosbags.rosbag2 import ReaderError
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
-from ..errors import BagError
 from ..bus.images import TYPESTORE
 from ..bus.topics import RELIABLE_10
+from ..errors import BagError
 
 STORAGE_SUFFIXES = (".db3", ".mcap")
 
@@ -72,9 +72,7 @@ def profile_from_bag(recorded: Qos | None) -> QoSProfile:
     durability = RELIABLE_10.durability
     if recorded.durability != QosDurability.UNKNOWN:
         durability = DurabilityPolicy[recorded.durability.name]
-    return QoSProfile(  # type: ignore[no-untyped-call]
-        history=history, depth=depth, reliability=reliability, durability=durability
-    )
+    return QoSProfile(history=history, depth=depth, reliability=reliability, durability=durability)
 
 
 def bag_qos(profile: QoSProfile) -> Qos:
@@ -110,9 +108,7 @@ def bag_folder(path: str | Path) -> Path:
         raise BagError(f"bag {path} does not exist; pass a bag folder or its .db3/.mcap file")
     if path.is_file():
         if path.suffix not in STORAGE_SUFFIXES:
-            raise BagError(
-                f"{path} is not a ROS 2 bag file; pass a bag folder or its .db3/.mcap file"
-            )
+            raise BagError(f"{path} is not a ROS 2 bag file; pass a bag folder or its .db3/.mcap file")
         path = path.parent
     if not (path / "metadata.yaml").is_file():
         raise BagError(
@@ -172,9 +168,7 @@ class BagReader:
                 offered = ext.offered_qos_profiles if isinstance(ext, ConnectionExtRosbag2) else []
                 profile = profile_from_bag(offered[0] if offered else None)
                 text = qos_text(profile) if offered else f"{qos_text(profile)} (none recorded)"
-                topics[conn.topic] = BagTopic(
-                    conn.topic, conn.msgtype, conn.msgcount, profile, text
-                )
+                topics[conn.topic] = BagTopic(conn.topic, conn.msgtype, conn.msgcount, profile, text)
             elif known.msgtype != conn.msgtype:
                 raise BagError(
                     f"topic {conn.topic} in bag {self.path} is recorded with two types "
@@ -187,9 +181,7 @@ class BagReader:
 
     def _missing(self, name: str) -> BagError:
         have = ", ".join(sorted(self.topics)) or "no topics"
-        return BagError(
-            f"bag {self.path} has no topic {name} (it has: {have}); pick a bag that records it"
-        )
+        return BagError(f"bag {self.path} has no topic {name} (it has: {have}); pick a bag that records it")
 
     def require_topic(self, name: str, msgtype: str) -> BagTopic:
         """The topic ``name``, which must be of type ``msgtype``."""

@@ -15,7 +15,8 @@ PROFILE_FILE = Path(__file__).with_name("fastdds_profile.xml")
 def configure_middleware() -> None:
     """Select Fast DDS with the project's shared-memory profile, unless the user chose otherwise.
 
-    Only defaults are set, so a user's own profile file or ``RMW_IMPLEMENTATION`` wins. Child processes inherit the same settings.
+    Only defaults are set, so a user's own profile file or ``RMW_IMPLEMENTATION`` wins. Child
+    processes inherit the same settings.
     """
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     # Fast DDS 2.x (Jazzy's) reads the FASTRTPS_ name, 3.x the FASTDDS_ one.

@@ -7,6 +7,8 @@ rosbags' CDR code, which maps ``data`` straight onto a numpy array.
 
 from __future__ import annotations
 
+from typing import Any
+
 import cv2
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
@@ -37,23 +39,22 @@ _ENCODINGS: dict[str, tuple[int, type, int | None]] = {
 SUPPORTED_ENCODINGS = tuple(_ENCODINGS)
 
 
-def image_to_bgr(msg: object) -> np.ndarray:
+def image_to_bgr(msg: Any) -> np.ndarray:
     """Decode a rosbags ``sensor_msgs/msg/Image`` into a new H×W×3 uint8 BGR array.
 
     Accepts any row ``step`` (padding is dropped) and either byte order for 16-bit images,
     which are scaled to 8 bit for display and tracking.
     """
-    encoding = msg.encoding  # type: ignore[attr-defined]
+    encoding = msg.encoding
     if encoding not in _ENCODINGS:
         raise ImageEncodingError(
-            f"image encoding {encoding!r} is not supported; publish one of "
-            f"{', '.join(SUPPORTED_ENCODINGS)}"
+            f"image encoding {encoding!r} is not supported; publish one of {', '.join(SUPPORTED_ENCODINGS)}"
         )
     channels, dtype, conversion = _ENCODINGS[encoding]
-    height, width, step = int(msg.height), int(msg.width), int(msg.step)  # type: ignore[attr-defined]
+    height, width, step = int(msg.height), int(msg.width), int(msg.step)
     itemsize = np.dtype(dtype).itemsize
     row_bytes = width * channels * itemsize
-    data = np.asarray(msg.data, dtype=np.uint8)  # type: ignore[attr-defined]
+    data = np.asarray(msg.data, dtype=np.uint8)
     if height == 0 or width == 0 or step < row_bytes or data.size < step * (height - 1) + row_bytes:
         raise ImageEncodingError(
             f"image message is malformed ({width}x{height} {encoding}, step {step}, "
@@ -63,9 +64,9 @@ def image_to_bgr(msg: object) -> np.ndarray:
         rows = data[: height * row_bytes].reshape(height, row_bytes)
     else:  # padded rows: copy without the padding
         rows = np.lib.stride_tricks.as_strided(data, shape=(height, row_bytes), strides=(step, 1))
-    pixels = np.ascontiguousarray(rows).view(dtype)
+    pixels: np.ndarray = np.ascontiguousarray(rows).view(dtype)
     if itemsize == 2:
-        big_endian = bool(msg.is_bigendian)  # type: ignore[attr-defined]
+        big_endian = bool(msg.is_bigendian)
         pixels = pixels.view(pixels.dtype.newbyteorder(">" if big_endian else "<"))
         pixels = (pixels >> 8).astype(np.uint8)
     pixels = pixels.reshape(height, width, channels) if channels > 1 else pixels.reshape(height, width)
@@ -76,11 +77,11 @@ def image_to_bgr(msg: object) -> np.ndarray:
 
 def decode_image(raw: bytes) -> tuple[int, np.ndarray]:
     """Raw CDR ``sensor_msgs/msg/Image`` -> (stamp in ns, BGR array)."""
-    msg = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)
+    msg: Any = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)
     return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), image_to_bgr(msg)
 
 
-def header(stamp_ns: int, frame_id: str) -> object:
+def header(stamp_ns: int, frame_id: str) -> Any:
     """A rosbags ``std_msgs/msg/Header``, for the messages this project serializes itself."""
     sec, nanosec = ns_to_stamp(stamp_ns)
     return _Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=frame_id)

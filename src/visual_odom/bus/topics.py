@@ -19,13 +19,11 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from sensor_msgs.msg import CameraInfo, Image
 from rclpy.subscription import Subscription
+from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float32
 
-RELIABLE_10 = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
-)
+RELIABLE_10 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 """rclpy's default QoS: what the exercise's output topics use."""
 
 BEST_EFFORT_10 = QoSProfile(

@@ -15,7 +15,13 @@ import cv2
 
 import Frequency
 import WebGUI
-from visual_odom.odometry import SCALE_NAMES, GroundPlaneParams, MotionTracker, TrajectoryEstimator, scale_policy
+from visual_odom.odometry import (
+    SCALE_NAMES,
+    GroundPlaneParams,
+    MotionTracker,
+    TrajectoryEstimator,
+    scale_policy,
+)
 
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 parser.add_argument("--scale", choices=SCALE_NAMES, default="gt")

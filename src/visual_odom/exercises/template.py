@@ -7,8 +7,8 @@ frame of WebGUI.getGT(). The loop runs at 50 Hz and frames come at 10 Hz: getFra
 tells a new frame from one you already processed.
 """
 
-import WebGUI
 import Frequency
+import WebGUI
 
 K = WebGUI.getCameraMatrix()  # 3×3 intrinsics of the input camera
 last_frame = -1

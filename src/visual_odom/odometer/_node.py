@@ -89,8 +89,14 @@ RESET_SERVICE = "~/reset_pose"
 """std_srvs/Trigger: the odometry starts over, the next frame is the origin."""
 
 INFO_KEYS = (
-    "got_lost", "keyframe_changed", "motion_estimate_valid", "num_matches", "num_inliers", "runtime_ms",
-    "frame", "stamp_ns",
+    "got_lost",
+    "keyframe_changed",
+    "motion_estimate_valid",
+    "num_matches",
+    "num_inliers",
+    "runtime_ms",
+    "frame",
+    "stamp_ns",
 )
 
 GT_WAIT_S = 0.5
@@ -110,7 +116,9 @@ class _TruthScale:
         self.missing = 0
 
     def scale_m(self, motion: MotionEstimate) -> float:
-        if motion.motion_estimate_valid and not (motion.frame in self.positions and motion.keyframe in self.positions):
+        if motion.motion_estimate_valid and not (
+            motion.frame in self.positions and motion.keyframe in self.positions
+        ):
             self.missing += 1
             return 0.0
         return self._policy.scale_m(motion)
@@ -152,7 +160,9 @@ class OdometerNode(Node):
         super().__init__(node_name, context=context, parameter_overrides=list(parameter_overrides))
         values = {}
         for spec in PARAMETERS:
-            descriptor = ParameterDescriptor(description=spec.description, read_only=True, dynamic_typing=True)
+            descriptor = ParameterDescriptor(
+                description=spec.description, read_only=True, dynamic_typing=True
+            )
             values[spec.name] = self.declare_parameter(spec.name, spec.default, descriptor).value
         self.settings = settings_from(values)
 
@@ -182,7 +192,8 @@ class OdometerNode(Node):
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         s = self.settings
         self.get_logger().info(
-            f"scale {s.scale}, camera height {s.ground.camera_height_m} m, pitch {s.ground.camera_pitch_rad} rad; "
+            f"scale {s.scale}, camera height {s.ground.camera_height_m} m, "
+            f"pitch {s.ground.camera_pitch_rad} rad; "
             f"waiting for frames on {topics.IMAGE_RAW.name}"
         )
 
@@ -195,11 +206,17 @@ class OdometerNode(Node):
             return
         if len(self._pending) >= PENDING_MAX:
             self._pending.popleft()
-            waiting_for = f"camera info on {topics.CAMERA_INFO.name}" if self._intrinsics is None else f"ground truth on {topics.GT_POSE.name}"
+            waiting_for = (
+                f"camera info on {topics.CAMERA_INFO.name}"
+                if self._intrinsics is None
+                else f"ground truth on {topics.GT_POSE.name}"
+            )
             self._warn_once("dropping", f"dropping frames: still waiting for {waiting_for}")
         self._pending.append(_Held(stamp_ns, image, time.monotonic()))
         if self._intrinsics is None:
-            self._warn_once("no camera info", f"holding frames until camera info comes on {topics.CAMERA_INFO.name}")
+            self._warn_once(
+                "no camera info", f"holding frames until camera info comes on {topics.CAMERA_INFO.name}"
+            )
         self._drain()
 
     def _on_camera_info(self, msg: Any) -> None:
@@ -267,7 +284,10 @@ class OdometerNode(Node):
             self._keyframe = _Keyframe(stamp_ns, pose)
         self._log_tracking(motion, stamp_ns)
         if self._truth_scale is not None and self._truth_scale.missing:
-            self._warn_once("truth missing", f"some frames have no ground truth on {topics.GT_POSE.name}: their motions get length 0")
+            self._warn_once(
+                "truth missing",
+                f"some frames have no ground truth on {topics.GT_POSE.name}: their motions get length 0",
+            )
         self._publish(stamp_ns, motion, pose, twist, (time.perf_counter() - start) * 1e3)
 
     def _start_over_if_needed(self, stamp_ns: int, shape: tuple[int, ...]) -> None:
@@ -290,7 +310,9 @@ class OdometerNode(Node):
         self._truth_scale = None
         name = self.settings.scale
         if name == "gt" and not self._truth and self.count_publishers(topics.GT_POSE.name) == 0:
-            self.get_logger().warning(f"no ground truth on {topics.GT_POSE.name}: scale gt falls back to unit")
+            self.get_logger().warning(
+                f"no ground truth on {topics.GT_POSE.name}: scale gt falls back to unit"
+            )
             name = "unit"
         if name == "gt":
             scale = self._truth_scale = _TruthScale()
@@ -320,7 +342,8 @@ class OdometerNode(Node):
         """Once per lost episode, not once per frame."""
         if motion.got_lost and not self._lost:
             self.get_logger().warning(
-                f"lost track at frame {motion.frame} (stamp {stamp_ns / 1e9:.3f} s): {motion.num_matches} tracks, "
+                f"lost track at frame {motion.frame} (stamp {stamp_ns / 1e9:.3f} s): "
+                f"{motion.num_matches} tracks, "
                 f"{motion.num_inliers} inliers; restarting from there"
             )
         elif self._lost and not motion.got_lost:
@@ -332,7 +355,9 @@ class OdometerNode(Node):
             self._warned.add(key)
             self.get_logger().warning(message)
 
-    def _publish(self, stamp_ns: int, motion: MotionEstimate, pose: np.ndarray, twist: Twist, processing_ms: float) -> None:
+    def _publish(
+        self, stamp_ns: int, motion: MotionEstimate, pose: np.ndarray, twist: Twist, processing_ms: float
+    ) -> None:
         sec, nanosec = ns_to_stamp(stamp_ns)
         stamp = Time(sec=sec, nanosec=nanosec)
         pose_msg = pose_message(pose)
@@ -359,7 +384,11 @@ class OdometerNode(Node):
         self._processing_pub.publish(Float32(data=float(processing_ms)))
         point = topics.ESTIMATED_POINT.msg_type()
         point.header = estimate.header
-        point.point.x, point.point.y, point.point.z = pose_msg.position.x, pose_msg.position.y, pose_msg.position.z
+        point.point.x, point.point.y, point.point.z = (
+            pose_msg.position.x,
+            pose_msg.position.y,
+            pose_msg.position.z,
+        )
         self._estimated_point_pub.publish(point)
 
     def _info(self, motion: MotionEstimate, stamp_ns: int) -> DiagnosticStatus:
@@ -371,7 +400,11 @@ class OdometerNode(Node):
             status.message = "lost: too few tracks or inliers; restarting from this frame"
         else:
             status.level = DiagnosticStatus.OK
-            status.message = "motion estimated" if motion.motion_estimate_valid else "no motion estimate (too little parallax)"
+            status.message = (
+                "motion estimated"
+                if motion.motion_estimate_valid
+                else "no motion estimate (too little parallax)"
+            )
         values = {
             "got_lost": _flag(motion.got_lost),
             "keyframe_changed": _flag(motion.keyframe_changed),
@@ -388,5 +421,3 @@ class OdometerNode(Node):
 
 def _flag(value: bool) -> str:
     return "true" if value else "false"
-
-

@@ -22,7 +22,6 @@ from numpy.typing import ArrayLike
 
 from ._types import MotionEstimate, OdometryError
 
-
 ScaleName = Literal["gt", "ground", "unit"]
 """The scale policies by the names the commands and solutions take (``--scale NAME``)."""
 SCALE_NAMES: tuple[ScaleName, ...] = get_args(ScaleName)

@@ -8,14 +8,18 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple, Protocol
+from typing import Literal, NamedTuple, Protocol
+
+from ..sources import SourceKind
+
+StudentState = Literal["none", "running", "exited", "crashed"]
+"""No student file; its process runs; it ended with 0 or was stopped by us; it failed."""
 
 
 class SourceStatus(NamedTuple):
     name: str
     """What is playing, e.g. ``bag kitti00.db3`` or ``video creek.mp4``."""
-    kind: str
-    """``bag``, ``video`` or ``live``."""
+    kind: SourceKind
     frame_index: int
     """Frames published so far from this source (since its last restart)."""
     frame_count: int | None
@@ -31,8 +35,7 @@ class SourceStatus(NamedTuple):
 
 
 class StudentStatus(NamedTuple):
-    state: str
-    """``none`` (no file), ``running``, ``exited`` or ``crashed``."""
+    state: StudentState
     exit_code: int | None
     path: str | None
 

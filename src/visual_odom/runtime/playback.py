@@ -6,11 +6,11 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from functools import partial
 
 from ..errors import VisualOdomError
 from ..sources import FrameSource, SourceItem
 from ..types import Frame
-
 
 log = logging.getLogger(__name__)
 
@@ -120,11 +120,13 @@ class Playback:
                 if completed and (not self.loop or self.error is not None):
                     self.finished.set()
                     # wait for a restart (or a change to loop) instead of ending the thread
-                    self._wake.wait_for(
-                        lambda: self._generation != generation or (self.loop and self.error is None) or self._stopped
-                    )
+                    self._wake.wait_for(partial(self._may_go_on, generation))
                     if self._generation == generation and self.loop:
                         self.finished.clear()
+
+    def _may_go_on(self, generation: int) -> bool:
+        """After the end of a pass: restarted, looping again, or stopped."""
+        return self._generation != generation or (self.loop and self.error is None) or self._stopped
 
     def _walk(self, source: FrameSource, generation: int) -> bool:
         """One pass; True when the source ran out, False when interrupted.
@@ -159,10 +161,11 @@ class Playback:
                     continue
                 if not paced:
                     return True
+                assert item.offset_s is not None  # paced items have one
                 if pace.anchor is None or pace.rate != self.rate:
                     pace.anchor, pace.rate = (time.monotonic(), item.offset_s), self.rate
                 wall, offset = pace.anchor
-                remaining = wall + (item.offset_s - offset) / pace.rate - time.monotonic()  # type: ignore[operator]
+                remaining = wall + (item.offset_s - offset) / pace.rate - time.monotonic()
                 if remaining <= 0:
                     return True
                 self._wake.wait(timeout=remaining)
@@ -172,7 +175,9 @@ class Playback:
         now = time.monotonic()
         if self._last_frame_time is not None:
             instant = 1.0 / max(now - self._last_frame_time, 1e-6)
-            self._measured_rate_hz = instant if self._measured_rate_hz == 0 else 0.8 * self._measured_rate_hz + 0.2 * instant
+            self._measured_rate_hz = (
+                instant if self._measured_rate_hz == 0 else 0.8 * self._measured_rate_hz + 0.2 * instant
+            )
         self._last_frame_time = now
 
 

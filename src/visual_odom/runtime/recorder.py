@@ -82,7 +82,11 @@ class Recorder:
         with self._lock:
             stamps = sorted(s for s in self.estimates if s in self.ground_truth)
             with_orientation = bool(stamps) and all(s in self.orientations for s in stamps)
-            return [self._estimate(s) for s in stamps], [self.ground_truth[s] for s in stamps], with_orientation
+            return (
+                [self._estimate(s) for s in stamps],
+                [self.ground_truth[s] for s in stamps],
+                with_orientation,
+            )
 
     def time_per_frame_ms(self) -> list[float]:
         """The solution's time per frame: as the HAL measured it, or, for a node without the
@@ -121,4 +125,3 @@ class Recorder:
         write_tum(out_dir / "estimated.tum", estimates)
         write_tum(out_dir / "groundtruth.tum", truth)
         (out_dir / "run.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
-

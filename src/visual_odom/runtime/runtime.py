@@ -7,11 +7,13 @@ with a bag it also republishes the bag's own topics with their recorded QoS, as
 
 from __future__ import annotations
 
+import importlib
 import logging
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 import rclpy
 from rclpy.context import Context
@@ -19,10 +21,10 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import CameraInfo
 
 from ..bus import topics
-from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..bus.dds import configure_middleware
 from ..bus.images import encode_image
 from ..bus.messages import point_to_stamped, pose_to_stamped
+from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import SourceStatus, StudentStatus
@@ -62,6 +64,11 @@ def camera_info_message(intrinsics: CameraIntrinsics) -> CameraInfo:
     msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     msg.p = [intrinsics.fx, 0.0, intrinsics.cx, 0.0, 0.0, intrinsics.fy, intrinsics.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     return msg
+
+
+LockstepOutcome = Literal["arrived", "no student", "abandoned", "timeout"]
+"""How a wait for a frame's estimate ends: it came; our student is gone; the source restarted
+or stopped; the timeout passed."""
 
 
 class Runtime:
@@ -169,7 +176,7 @@ class Runtime:
         if item.ground_truth is not None:
             self.recorder.add_ground_truth(item.ground_truth)
         if item.frame is not None and self._bridge:
-            if item.frame.index == 0:
+            if item.frame.number == 0:
                 self._publish_intrinsics(item.frame)
             self.recorder.add_frame(item.frame.stamp_ns)
             self._image_pub.publish(encode_image(item.frame.image, item.frame.stamp_ns, topics.CAMERA_FRAME_ID))
@@ -196,15 +203,14 @@ class Runtime:
         """Lockstep: hold the next frame until the student estimated this one (or timeout)."""
         if self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s) == "timeout":
             self.recorder.lockstep_timeouts += 1
-            log.warning("lockstep: no estimate for frame %d within %.0f s; going on", frame.index, self._lockstep_timeout_s)
+            log.warning("lockstep: no estimate for frame %d within %.0f s; going on", frame.number, self._lockstep_timeout_s)
 
     def wait_for_estimate_of_last_frame(self, timeout_s: float) -> None:
         if self.recorder.last_frame_stamp is not None:
             self._wait_for_estimate_of(self.recorder.last_frame_stamp, timeout_s)
 
-    def _wait_for_estimate_of(self, stamp_ns: int, timeout_s: float) -> str:
-        """``arrived``, ``no student`` (ours is gone), ``abandoned`` (the source restarted or
-        stopped) or ``timeout``."""
+    def _wait_for_estimate_of(self, stamp_ns: int, timeout_s: float) -> LockstepOutcome:
+        """How the wait for the estimate of the frame stamped ``stamp_ns`` ended."""
         deadline = time.monotonic() + timeout_s
         generation = self.playback.generation
         with self._estimate_arrived:
@@ -312,5 +318,6 @@ class Runtime:
 def _rclpy_type(msgtype: str) -> type:
     """``sensor_msgs/msg/Image`` -> the rclpy message class."""
     package, _, name = msgtype.split("/")
-    module = __import__(f"{package}.msg", fromlist=[name])
-    return getattr(module, name)
+    module = importlib.import_module(f"{package}.msg")
+    msg_type: type = getattr(module, name)
+    return msg_type

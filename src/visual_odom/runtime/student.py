@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -13,7 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import StudentCodeError
-from .controls import StudentStatus
+from .controls import StudentState, StudentStatus
+from .student_main import RUNTIME_PID_ENV
 
 _STOP_GRACE_S = 5.0
 
@@ -68,7 +68,7 @@ class StudentProcess:
                 errors="replace",  # a stray non-UTF-8 byte must not stop the console
                 bufsize=1,
                 start_new_session=True,  # its own process group: stopped as a whole, no orphans
-                preexec_fn=_end_with_parent,
+                env={**os.environ, RUNTIME_PID_ENV: str(os.getpid())},
             )
             threading.Thread(target=self._pump, args=(self._process,), name="student-output", daemon=True).start()
 
@@ -111,15 +111,8 @@ class StudentProcess:
         code = process.poll()
         if code is None:
             return StudentStatus("running", None, str(self.path))
-        state = "exited" if code == 0 or process.pid in self._stopped_by_us else "crashed"
+        state: StudentState = "exited" if code == 0 or process.pid in self._stopped_by_us else "crashed"
         return StudentStatus(state, code, str(self.path))
-
-
-def _end_with_parent() -> None:
-    """In the child, before the student's file runs: SIGTERM when the runtime dies, even by
-    SIGKILL, so no student process outlives it (Linux's PR_SET_PDEATHSIG)."""
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def _signal_group(process: subprocess.Popen[str], signum: int) -> None:

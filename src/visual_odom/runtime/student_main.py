@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import os
 import runpy
 import signal
 import sys
@@ -10,12 +12,27 @@ from pathlib import Path
 
 from ..bus.dds import exit_process
 
+RUNTIME_PID_ENV = "VISUAL_ODOM_RUNTIME_PID"
+"""The runtime's PID, which the student's process must not outlive."""
+
+
+def end_with_runtime() -> None:
+    """SIGTERM when the runtime dies, even by SIGKILL, so no student process outlives it
+    (Linux's PR_SET_PDEATHSIG). Set here rather than in a ``preexec_fn``, which is unsafe while the
+    runtime's threads run; a runtime gone before this line is caught by the parent check."""
+    pr_set_pdeathsig = 1
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+    runtime_pid = os.environ.get(RUNTIME_PID_ENV)
+    if runtime_pid is not None and os.getppid() != int(runtime_pid):
+        os.kill(os.getpid(), signal.SIGTERM)
+
 
 def main() -> int:
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    end_with_runtime()
     path = Path(sys.argv[1])
     sys.argv = [str(path), *sys.argv[2:]]
     sys.path.insert(0, str(path.parent))
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
         runpy.run_path(str(path), run_name="__main__")
     except KeyboardInterrupt:

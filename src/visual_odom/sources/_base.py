@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterator
-from typing import NamedTuple, Protocol
+from typing import Literal, NamedTuple, Protocol
 
 from rclpy.qos import QoSProfile
 
-from ..errors import ImageEncodingError
 from ..bus.images import image_to_bgr
+from ..errors import ImageEncodingError
 from ..types import CameraIntrinsics, Frame, StampedPose, stamp_to_ns
 
 log = logging.getLogger(__name__)
+
+
+SourceKind = Literal["bag", "video", "live"]
+"""The kinds of input: a recorded bag, a video file, topics published live by others."""
 
 
 class PassthroughTopic(NamedTuple):
@@ -37,7 +41,7 @@ class SourceItem(NamedTuple):
 class FrameSource(Protocol):
     name: str
     """What the user picked, for status lines: ``bag kitti00`` or ``video creek.mp4``."""
-    kind: str
+    kind: SourceKind
     """``bag``, ``video`` or ``live``."""
     frame_count: int | None
     intrinsics: CameraIntrinsics | None

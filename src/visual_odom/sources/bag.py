@@ -5,16 +5,16 @@ from __future__ import annotations
 from collections.abc import Iterator
 from pathlib import Path
 
-from ..bus import topics
 from ..bagtools import BagReader
-from ..calibration import intrinsics_from_camera_info
+from ..bus import topics
 from ..bus.messages import pose_to_stamped
+from ..calibration import intrinsics_from_camera_info
 from ..types import CameraIntrinsics
-from ._base import ImageFrames, PassthroughTopic, SourceItem
+from ._base import ImageFrames, PassthroughTopic, SourceItem, SourceKind
 
 
 class BagSource:
-    kind = "bag"
+    kind: SourceKind = "bag"
 
     def __init__(self, path: str | Path, start_s: float = 0.0, max_frames: int | None = None) -> None:
         self.reader = BagReader(path)
@@ -55,7 +55,9 @@ class BagSource:
                     item = item._replace(frame=frame)
                     index += 1
             elif topic.name == topics.GT_POSE.name:
-                item = item._replace(ground_truth=pose_to_stamped(self.reader.deserialize(raw, topic.msgtype)))
+                item = item._replace(
+                    ground_truth=pose_to_stamped(self.reader.deserialize(raw, topic.msgtype))
+                )
             yield item
 
     def close(self) -> None:

@@ -8,23 +8,25 @@ from collections.abc import Iterator
 from rclpy.node import Node
 
 from ..bus import topics
-from ..calibration import intrinsics_from_camera_info
 from ..bus.images import IMAGE_TYPE, TYPESTORE
 from ..bus.messages import pose_to_stamped
+from ..calibration import intrinsics_from_camera_info
 from ..types import CameraIntrinsics
-from ._base import ImageFrames, PassthroughTopic, SourceItem
+from ._base import ImageFrames, PassthroughTopic, SourceItem, SourceKind
 
 _STOP = None
 
 
 class LiveSource:
-    kind = "live"
+    kind: SourceKind = "live"
     name = "live KITTI topics"
-    frame_count = None
+    frame_count: int | None = None
+    """Live input has no known end."""
     has_ground_truth = True
-    passthrough_topics: list[PassthroughTopic] = []
 
     def __init__(self, node: Node) -> None:
+        self.passthrough_topics: list[PassthroughTopic] = []
+        """Nothing to republish: the topics are live already."""
         self.intrinsics: CameraIntrinsics | None = None
         self._queue: queue.Queue[SourceItem | None] = queue.Queue(maxsize=30)
         self._index = 0

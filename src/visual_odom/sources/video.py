@@ -9,8 +9,8 @@ from pathlib import Path
 import cv2
 
 from ..errors import VideoError
-from ..types import Frame
-from ._base import PassthroughTopic, SourceItem
+from ..types import CameraIntrinsics, Frame
+from ._base import PassthroughTopic, SourceItem, SourceKind
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov")
 # FFmpeg's own complaints about a bad file would precede our one-line error; read at first open.
@@ -18,19 +18,24 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 
 class VideoSource:
-    kind = "video"
-    intrinsics = None
+    kind: SourceKind = "video"
+    intrinsics: CameraIntrinsics | None = None
+    """A video carries no calibration: the runtime estimates it from the frame size."""
     has_ground_truth = False
 
     def __init__(self, path: str | Path, fps: float | None = None) -> None:
         self.path = Path(path)
         if not self.path.is_file():
-            raise VideoError(f"video file {self.path} does not exist; give the path of an mp4, avi, mkv or mov file")
+            raise VideoError(
+                f"video file {self.path} does not exist; give the path of an mp4, avi, mkv or mov file"
+            )
         capture = self._open()
         try:
             ok, first = capture.read()
             if not ok or first is None:
-                raise VideoError(f"{self.path} holds no video frames OpenCV can decode; pick an mp4, avi, mkv or mov file")
+                raise VideoError(
+                    f"{self.path} holds no video frames OpenCV can decode; pick an mp4, avi, mkv or mov file"
+                )
             native_fps = capture.get(cv2.CAP_PROP_FPS)
             count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
         finally:

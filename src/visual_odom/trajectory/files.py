@@ -8,7 +8,7 @@ KITTI files have no stamps: line k is frame k.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
@@ -30,7 +30,9 @@ def pose_of(position: StampedPose) -> np.ndarray:
 def stamped_pose(stamp_ns: int, pose: np.ndarray) -> StampedPose:
     """The stamped position of a 4×4 (or 3×4) pose."""
     xyz = np.asarray(pose, np.float64)[:3, 3]
-    return StampedPose(int(stamp_ns), (float(xyz[0]), float(xyz[1]), float(xyz[2])), quat_xyzw_from_rotation(pose[:3, :3]))
+    return StampedPose(
+        int(stamp_ns), (float(xyz[0]), float(xyz[1]), float(xyz[2])), quat_xyzw_from_rotation(pose[:3, :3])
+    )
 
 
 def _stamp_ns(text: str) -> int:
@@ -51,7 +53,11 @@ def _lines(path: Path) -> list[tuple[int, list[str]]]:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
         raise TrajectoryFileError(f"cannot read {path} ({err}): check the path") from err
-    return [(n, line.split()) for n, line in enumerate(text.splitlines(), 1) if line.strip() and not line.lstrip().startswith("#")]
+    return [
+        (n, line.split())
+        for n, line in enumerate(text.splitlines(), 1)
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
 
 
 def read_tum(path: str | Path) -> list[StampedPose]:
@@ -64,7 +70,9 @@ def read_tum(path: str | Path) -> list[StampedPose]:
                 raise ValueError(f"{len(fields)} fields")
             stamp = _stamp_ns(fields[0])
             x, y, z, qx, qy, qz, qw = (float(f) for f in fields[1:])
-            if not np.all(np.isfinite([x, y, z, qx, qy, qz, qw])) or not np.hypot(np.hypot(qx, qy), np.hypot(qz, qw)):
+            if not np.all(np.isfinite([x, y, z, qx, qy, qz, qw])) or not np.hypot(
+                np.hypot(qx, qy), np.hypot(qz, qw)
+            ):
                 raise ValueError("not finite, or a zero quaternion")
         except (ValueError, InvalidOperation) as err:
             raise TrajectoryFileError(
@@ -119,4 +127,6 @@ def _write(path: Path, text: str) -> None:
     try:
         path.write_text(text, encoding="utf-8")
     except OSError as err:
-        raise TrajectoryFileError(f"cannot write {path} ({err}): check the folder exists and is writable") from err
+        raise TrajectoryFileError(
+            f"cannot write {path} ({err}): check the folder exists and is writable"
+        ) from err

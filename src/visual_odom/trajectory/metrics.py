@@ -131,9 +131,7 @@ def _inverse_pose(pose: np.ndarray) -> np.ndarray:
     return inverse
 
 
-def _segment_error(
-    estimated: np.ndarray, true: np.ndarray, first: int, last: int
-) -> tuple[float, float]:
+def _segment_error(estimated: np.ndarray, true: np.ndarray, first: int, last: int) -> tuple[float, float]:
     if not (_has_orientation(estimated) and _has_orientation(true)):
         est, ref = positions_of(estimated), positions_of(true)
         error = (est[last] - est[first]) - (ref[last] - ref[first])

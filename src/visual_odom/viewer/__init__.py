@@ -4,6 +4,6 @@
 ``_world`` for the display frame and ``_viewer`` for when trajectories restart.
 """
 
-from ._viewer import Viewer
+from ._viewer import PageState, Viewer
 
-__all__ = ["Viewer"]
+__all__ = ["PageState", "Viewer"]

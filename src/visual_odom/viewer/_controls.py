@@ -14,7 +14,7 @@ import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import TypeVar
+from typing import Any
 
 import viser
 
@@ -23,7 +23,6 @@ from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
 from ..sources.video import VIDEO_SUFFIXES
 
 log = logging.getLogger(__name__)
-T = TypeVar("T")
 
 MAX_UPLOAD_BYTES = 512 * 1024 * 1024
 """Largest video the page accepts. Viser assembles an upload in memory (and its button keeps the
@@ -118,19 +117,24 @@ class Controls:
         self._max_upload_bytes = max_upload_bytes
         self._uploads = UploadFolder()
         gui = server.gui
-        status = ask_runtime(controls.source_status)
+        status = controls.source_status()
 
         with gui.add_folder("Source"):
             self._playback = gui.add_button_group("Playback", ("Play", "Pause", "Restart"))
             self._rate = gui.add_slider(
-                "Rate", min=0.25, max=4.0, step=0.25,
+                "Rate",
+                min=0.25,
+                max=4.0,
+                step=0.25,
                 initial_value=status.playback_rate if status else 1.0,
                 hint="Playback speed (1 = as recorded)",
             )
             self._loop = gui.add_checkbox("Loop", status.loop if status else False)
             self._source = gui.add_dropdown("Source", (_NO_SOURCE,), hint="What the runtime plays")
             self._upload = gui.add_upload_button(
-                "Upload video", icon=viser.Icon.UPLOAD, mime_type=_ACCEPT,
+                "Upload video",
+                icon=viser.Icon.UPLOAD,
+                mime_type=_ACCEPT,
                 hint=f"{', '.join(VIDEO_SUFFIXES)}, up to {_size(max_upload_bytes)}",
             )
             self._source_message = gui.add_markdown("")
@@ -142,7 +146,9 @@ class Controls:
             self._align = gui.add_checkbox(
                 "Align estimate", False, hint="Show the estimate through a Sim(3) fit to the ground truth"
             )
-            self._follow = gui.add_checkbox("Follow camera", True, hint="Keep the view centred on the current pose")
+            self._follow = gui.add_checkbox(
+                "Follow camera", True, hint="Keep the view centred on the current pose"
+            )
             self._reset = gui.add_button("Reset trajectories", icon=viser.Icon.TRASH)
             self._download = gui.add_button_group(
                 "Download (TUM)", tuple(DOWNLOADS), hint="stamp x y z qx qy qz qw, in the ground-truth frame"
@@ -177,46 +183,57 @@ class Controls:
             self._stop_student.disabled = not running
 
     def _refresh_sources(self, status: SourceStatus | None) -> None:
-        names = tuple(ask_runtime(self._controls.available_sources) or ())
+        names = tuple(self._controls.available_sources() or ())
         current = status.name if status is not None else None
         options = names or ((current,) if current else (_NO_SOURCE,))
         if tuple(self._source.options) != options:
             self._source.options = options
         if current in options and self._source.value != current:
-            self._source.value = current
+            # viser's props class declares ``value`` as a plain field, hiding the handle's setter.
+            self._source.value = current  # type: ignore[misc]
 
     # --- handlers (viser thread pool; event.client is None for our own assignments)
-    def _playback_clicked(self, event: viser.GuiEvent) -> None:
+    def _playback_clicked(self, event: viser.GuiEvent[Any]) -> None:
         choice = event.target.value
-        action = {"Play": self._controls.resume, "Pause": self._controls.pause,
-                  "Restart": self._controls.restart_source}.get(choice)
+        action = {
+            "Play": self._controls.resume,
+            "Pause": self._controls.pause,
+            "Restart": self._controls.restart_source,
+        }.get(choice)
         if action is not None:
             self._run(action, self._source_message, f"{choice} failed")
 
-    def _rate_changed(self, event: viser.GuiEvent) -> None:
+    def _rate_changed(self, event: viser.GuiEvent[Any]) -> None:
         if event.client is not None:
-            self._run(lambda: self._controls.set_playback_rate(float(event.target.value)),
-                      self._source_message, "Setting the rate failed")
+            self._run(
+                lambda: self._controls.set_playback_rate(float(event.target.value)),
+                self._source_message,
+                "Setting the rate failed",
+            )
 
-    def _loop_changed(self, event: viser.GuiEvent) -> None:
+    def _loop_changed(self, event: viser.GuiEvent[Any]) -> None:
         if event.client is not None:
-            self._run(lambda: self._controls.set_loop(bool(event.target.value)),
-                      self._source_message, "Setting loop failed")
+            self._run(
+                lambda: self._controls.set_loop(bool(event.target.value)),
+                self._source_message,
+                "Setting loop failed",
+            )
 
-    def _source_chosen(self, event: viser.GuiEvent) -> None:
+    def _source_chosen(self, event: viser.GuiEvent[Any]) -> None:
         if event.client is None:
             return
         name = event.target.value
-        status = ask_runtime(self._controls.source_status)
+        status = self._controls.source_status()
         if name == _NO_SOURCE or (status is not None and status.name == name):
             return
-        if self._run(lambda: self._controls.switch_source(name), self._source_message,
-                     f"Switching to {name} failed"):
+        if self._run(
+            lambda: self._controls.switch_source(name), self._source_message, f"Switching to {name} failed"
+        ):
             self._source_message.content = f"Playing **{name}**."
             self._on_source_changed()
-        self._refresh_sources(ask_runtime(self._controls.source_status))
+        self._refresh_sources(self._controls.source_status())
 
-    def _uploaded(self, event: viser.GuiEvent) -> None:
+    def _uploaded(self, event: viser.GuiEvent[Any]) -> None:
         uploaded = event.target.value
         problem = upload_problem(uploaded.name, len(uploaded.content), self._max_upload_bytes)
         if problem is not None:
@@ -227,23 +244,27 @@ class Controls:
         except OSError as err:
             self._source_message.content = f"Could not store **{uploaded.name}**: {err}"
             return
-        if not self._run(lambda: self._controls.use_video(path), self._source_message, f"Could not play **{uploaded.name}**"):
+        if not self._run(
+            lambda: self._controls.use_video(path),
+            self._source_message,
+            f"Could not play **{uploaded.name}**",
+        ):
             path.unlink(missing_ok=True)
             return
         self._source_message.content = f"Playing uploaded **{path.name}**."
         self._on_source_changed()
-        self._refresh_sources(ask_runtime(self._controls.source_status))
+        self._refresh_sources(self._controls.source_status())
 
-    def _restart_clicked(self, _: viser.GuiEvent) -> None:
+    def _restart_clicked(self, _: viser.GuiEvent[Any]) -> None:
         if self._run(self._controls.restart_student, self._student_message, "Restart failed"):
             self._student_message.content = ""
             self._on_student_restarted()
 
-    def _stop_clicked(self, _: viser.GuiEvent) -> None:
+    def _stop_clicked(self, _: viser.GuiEvent[Any]) -> None:
         if self._run(self._controls.stop_student, self._student_message, "Stop failed"):
             self._student_message.content = ""
 
-    def _download_clicked(self, event: viser.GuiEvent) -> None:
+    def _download_clicked(self, event: viser.GuiEvent[Any]) -> None:
         client = event.client
         which = DOWNLOADS.get(event.target.value)
         if client is None or which is None:
@@ -251,7 +272,9 @@ class Controls:
         text = self._downloads(which)
         if not text:
             client.add_notification(
-                "Nothing to download", f"No {event.target.value.lower()} trajectory yet.", auto_close_seconds=4.0
+                "Nothing to download",
+                f"No {event.target.value.lower()} trajectory yet.",
+                auto_close_seconds=4.0,
             )
             return
         client.send_file_download(f"{which}.tum", text.encode(), save_immediately=True)
@@ -269,12 +292,3 @@ class Controls:
 
     def close(self) -> None:
         self._uploads.close()
-
-
-def ask_runtime(call: Callable[[], T]) -> T | None:
-    """``call()``, or None if the runtime cannot answer right now."""
-    try:
-        return call()
-    except Exception:
-        log.debug("runtime call failed", exc_info=True)
-        return None

@@ -34,7 +34,16 @@ def placeholder(text: str, width: int = DISPLAY_WIDTH, height: int = 194) -> np.
     lines = textwrap.wrap(text, width=58)[:5]
     top = height // 2 - 11 * (len(lines) - 1)
     for k, line in enumerate(lines):
-        cv2.putText(image, line, (16, top + 22 * k + 6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (210, 210, 210), 1, cv2.LINE_AA)
+        cv2.putText(
+            image,
+            line,
+            (16, top + 22 * k + 6),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.5,
+            (210, 210, 210),
+            1,
+            cv2.LINE_AA,
+        )
     return image
 
 
@@ -82,6 +91,11 @@ class ImagePanels:
         with self._cond:
             panel = self._panels[name]
             return panel.shown, panel.stamp_ns
+
+    def error(self, name: str) -> str | None:
+        """Why the panel's newest image could not be shown (None when it could)."""
+        with self._cond:
+            return self._panels[name].error
 
     def size(self, name: str) -> tuple[int, int] | None:
         """(width, height) of the newest frame the panel showed, as published."""

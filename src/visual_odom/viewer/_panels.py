@@ -15,8 +15,8 @@ import numpy as np
 import viser
 import viser.uplot
 
-from ..trajectory.metrics import Alignment
 from ..runtime.controls import SourceStatus, StudentStatus
+from ..trajectory.metrics import Alignment
 from ._trajectories import Pairs
 
 CONSOLE_LINES = 300
@@ -132,7 +132,8 @@ class StatusPanel:
                 self._progress.visible = False
         else:
             if abs(self._progress.value - percent) > 1e-6:
-                self._progress.value = percent
+                # viser's props class declares ``value`` as a plain field, hiding the handle's setter.
+                self._progress.value = percent  # type: ignore[misc]
             if not self._progress.visible:
                 self._progress.visible = True
         text = student_markdown(student)
@@ -206,6 +207,11 @@ class ConsolePanel:
     def lines(self) -> list[str]:
         with self._lock:
             return list(self._lines)
+
+    @property
+    def shown_html(self) -> str:
+        """The console as the page has it (after the last flush)."""
+        return self._html.content
 
     def flush(self) -> None:
         """Send the console if it changed since the last flush."""

@@ -56,6 +56,11 @@ class Polyline:
         return len(self._chunks)
 
     @property
+    def drawn_scale(self) -> float | None:
+        """The scale the drawn line is shown at (not 1 while an alignment applies); None if empty."""
+        return float(np.ravel(self._chunks[0].scale)[0]) if self._chunks else None
+
+    @property
     def last_point(self) -> np.ndarray | None:
         """The newest drawn point (display frame, before any transform)."""
         return self._points[-1].copy() if len(self._points) else None
@@ -112,7 +117,11 @@ class Polyline:
 
     def set_transform(self, scale: float, wxyz: np.ndarray, position: np.ndarray) -> None:
         """Show every chunk as ``p -> scale * R(wxyz) p + position`` (display frame)."""
-        self._transform = (float(scale), np.asarray(wxyz, dtype=np.float64), np.asarray(position, dtype=np.float64))
+        self._transform = (
+            float(scale),
+            np.asarray(wxyz, dtype=np.float64),
+            np.asarray(position, dtype=np.float64),
+        )
         for chunk in self._chunks:
             chunk.scale = self._transform[0]
             chunk.wxyz = self._transform[1]
@@ -138,15 +147,27 @@ class TrajectoryScene:
         # tab keeps its own orbit and no camera update can race the browser's own.
         self._world = scene.add_frame(f"{WORLD}", show_axes=False)
         scene.add_grid(
-            f"{WORLD}/grid", width=200.0, height=200.0, plane="xy", cell_size=5.0, section_size=50.0,
-            infinite_grid=True, fade_distance=400.0,
+            f"{WORLD}/grid",
+            width=200.0,
+            height=200.0,
+            plane="xy",
+            cell_size=5.0,
+            section_size=50.0,
+            infinite_grid=True,
+            fade_distance=400.0,
         )
         scene.add_frame(f"{WORLD}/origin", axes_length=2.0, axes_radius=0.08)
         self.ground_truth = Polyline(scene, f"{WORLD}/ground_truth", GROUND_TRUTH_COLOR)
         self.estimate = Polyline(scene, f"{WORLD}/estimate", ESTIMATE_COLOR)
         self._gt_pose = scene.add_camera_frustum(
-            f"{WORLD}/ground_truth_pose", fov=np.deg2rad(40.0), aspect=frustum_aspect, scale=2.0,
-            thickness=2.0, thickness_units="screen", color=GROUND_TRUTH_COLOR, visible=False,
+            f"{WORLD}/ground_truth_pose",
+            fov=np.deg2rad(40.0),
+            aspect=frustum_aspect,
+            scale=2.0,
+            thickness=2.0,
+            thickness_units="screen",
+            color=GROUND_TRUTH_COLOR,
+            visible=False,
         )
         self._est_marker = scene.add_icosphere(
             f"{WORLD}/estimate_position", radius=0.6, color=ESTIMATE_COLOR, visible=False
@@ -159,14 +180,20 @@ class TrajectoryScene:
         """Where the display frame's origin is drawn (it moves while following)."""
         return np.asarray(self._world.position)
 
-    def update(self, ground_truth: TrackRead, estimate: TrackRead,
-               gt_pose: tuple[np.ndarray, tuple[float, float, float, float]] | None) -> None:
+    def update(
+        self,
+        ground_truth: TrackRead,
+        estimate: TrackRead,
+        gt_pose: tuple[np.ndarray, tuple[float, float, float, float]] | None,
+    ) -> None:
         """Draw what is new; ``gt_pose`` is the newest ground-truth (optical position, xyzw)."""
         self.ground_truth.update(ground_truth)
         self.estimate.update(estimate)
         if gt_pose is not None and self.ground_truth.count:
             position, wxyz = optical_to_display(gt_pose[0]), camera_wxyz_in_display(gt_pose[1])
-            if not (np.array_equal(self._gt_pose.position, position) and np.array_equal(self._gt_pose.wxyz, wxyz)):
+            if not (
+                np.array_equal(self._gt_pose.position, position) and np.array_equal(self._gt_pose.wxyz, wxyz)
+            ):
                 self._gt_pose.position, self._gt_pose.wxyz = position, wxyz
             if not self._gt_pose.visible:
                 self._gt_pose.visible = True
@@ -191,7 +218,8 @@ class TrajectoryScene:
         if self._alignment is None:
             return last
         scale, wxyz, position = self._alignment
-        return scale * vtf.SO3(wxyz).apply(last) + position
+        aligned: np.ndarray = scale * vtf.SO3(wxyz).apply(last) + position
+        return aligned
 
     def set_frustum_aspect(self, aspect: float) -> None:
         """Width over height of the input images, for the ground-truth camera's frustum."""

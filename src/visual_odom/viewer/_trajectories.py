@@ -49,7 +49,9 @@ class _Track:
         self.orientations: list[tuple[float, float, float, float]] = []
         self.index_of: dict[int, int] = {}
 
-    def add(self, stamp_ns: int, xyz: tuple[float, float, float], quat_xyzw: tuple[float, float, float, float]) -> int:
+    def add(
+        self, stamp_ns: int, xyz: tuple[float, float, float], quat_xyzw: tuple[float, float, float, float]
+    ) -> int:
         """Append (or replace the newest point); returns the point's index in the run."""
         if self.stamps and stamp_ns == self.stamps[-1]:
             self.positions[-1], self.orientations[-1] = xyz, quat_xyzw

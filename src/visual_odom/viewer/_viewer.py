@@ -17,6 +17,7 @@ import logging
 import threading
 import time
 from collections import deque
+from typing import NamedTuple
 
 import numpy as np
 import rclpy.node
@@ -24,10 +25,10 @@ import viser
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from ..bus import topics
-from ..trajectory.metrics import Alignment, umeyama_alignment
-from ..runtime.controls import RuntimeControls
 from ..bus.messages import point_to_stamped, pose_to_stamped
-from ._controls import MAX_UPLOAD_BYTES, Controls, ask_runtime
+from ..runtime.controls import RuntimeControls
+from ..trajectory.metrics import Alignment, umeyama_alignment
+from ._controls import MAX_UPLOAD_BYTES, Controls
 from ._images import JPEG_QUALITY, ImagePanels, placeholder
 from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
 from ._scene import TrajectoryScene
@@ -103,10 +104,16 @@ class Viewer:
         gui.configure_theme(control_width="large", show_logo=False, show_share_button=False)
         with gui.add_folder("Images"):
             input_image = gui.add_image(
-                placeholder(f"waiting for {topics.IMAGE_RAW.name}"), label="Input", format="jpeg", jpeg_quality=JPEG_QUALITY
+                placeholder(f"waiting for {topics.IMAGE_RAW.name}"),
+                label="Input",
+                format="jpeg",
+                jpeg_quality=JPEG_QUALITY,
             )
             debug_image = gui.add_image(
-                placeholder(f"waiting for {topics.IMAGE_DEBUG.name}"), label="Debug", format="jpeg", jpeg_quality=JPEG_QUALITY
+                placeholder(f"waiting for {topics.IMAGE_DEBUG.name}"),
+                label="Debug",
+                format="jpeg",
+                jpeg_quality=JPEG_QUALITY,
             )
         self._images = ImagePanels({"input": input_image, "debug": debug_image})
         tabs = gui.add_tab_group()
@@ -176,7 +183,7 @@ class Viewer:
     # --- page actions
     def _source_changed_from_page(self) -> None:
         self._store.reset()
-        source = ask_runtime(self._controls.source_status)
+        source = self._controls.source_status()
         self._source_name = source.name if source is not None else None
 
     def _set_align(self, on: bool) -> None:
@@ -223,8 +230,8 @@ class Viewer:
             scene.set_frustum_aspect(size[0] / size[1])
 
     def _refresh_status(self) -> None:
-        source = ask_runtime(self._controls.source_status)
-        student = ask_runtime(self._controls.student_status)
+        source = self._controls.source_status()
+        student = self._controls.student_status()
         if source is not None:
             if self._source_name is not None and source.name != self._source_name:
                 self._store.reset()
@@ -246,6 +253,22 @@ class Viewer:
             self._alignment_shown = True
 
     # --- for tests and tools
+    def reset_trajectories(self) -> None:
+        """Empty both trajectories, as the page's Reset button does."""
+        self._store.reset()
+
+    def page_state(self) -> PageState:
+        """What the page shows now, read back from the viewer's side of the page."""
+        return PageState(
+            loop_hz=self._rates().loop_hz,
+            console_html=self._console.shown_html,
+            uploads_kept=sorted(p.name for p in self._page_controls.upload_folder.iterdir()),
+            alignment_shown=self._alignment_shown,
+            estimate_drawn_scale=self._scene.estimate.drawn_scale,
+            ground_truth_chunks=self._scene.ground_truth.chunk_count,
+            image_errors={name: self._images.error(name) for name in ("input", "debug")},
+        )
+
     def errors(self) -> Errors:
         """The current errors of the paired frames (what the Status tab shows)."""
         pairs = self._store.pairs()
@@ -258,6 +281,23 @@ class Viewer:
     def frames_shown(self) -> dict[str, tuple[int, int | None]]:
         """Per image panel (``input``, ``debug``): frames displayed, stamp of the newest (ns)."""
         return {name: self._images.shown(name) for name in ("input", "debug")}
+
+
+class PageState(NamedTuple):
+    """The viewer's page as a test or tool reads it back."""
+
+    loop_hz: float | None
+    """The student's loop rate shown (``Frequency.tick``)."""
+    console_html: str
+    """The console panel's content as the page has it."""
+    uploads_kept: list[str]
+    """Names of the uploaded videos kept in the private upload folder."""
+    alignment_shown: bool
+    estimate_drawn_scale: float | None
+    """Scale the estimate is drawn at: the Sim(3) fit's while aligned, else 1."""
+    ground_truth_chunks: int
+    image_errors: dict[str, str | None]
+    """Per image panel (``input``, ``debug``): why its newest image is not shown, if it is not."""
 
 
 def _fit(pairs: Pairs) -> Alignment | None:

@@ -22,9 +22,7 @@ from __future__ import annotations
 import numpy as np
 import viser.transforms as vtf
 
-R_DISPLAY_FROM_OPTICAL = np.array(
-    [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]], dtype=np.float64
-)
+R_DISPLAY_FROM_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]], dtype=np.float64)
 """Rotation taking optical-frame vectors (x right, y down, z forward) to the display frame."""
 
 SO3_DISPLAY_FROM_OPTICAL = vtf.SO3.from_matrix(R_DISPLAY_FROM_OPTICAL)
@@ -56,4 +54,8 @@ def similarity_in_display(
     """
     m = R_DISPLAY_FROM_OPTICAL
     rotation_display = m @ np.asarray(rotation, dtype=np.float64) @ m.T
-    return float(scale), vtf.SO3.from_matrix(rotation_display).wxyz, m @ np.asarray(translation, dtype=np.float64)
+    return (
+        float(scale),
+        vtf.SO3.from_matrix(rotation_display).wxyz,
+        m @ np.asarray(translation, dtype=np.float64),
+    )

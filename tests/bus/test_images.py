@@ -7,8 +7,8 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
 
-from visual_odom.errors import ImageEncodingError
 from visual_odom.bus.images import TYPESTORE, decode_image, encode_image, image_to_bgr
+from visual_odom.errors import ImageEncodingError
 
 RNG = np.random.default_rng(0)
 BGR = RNG.integers(0, 256, (5, 7, 3), dtype=np.uint8)
@@ -21,7 +21,9 @@ def _raw_image(pixels: np.ndarray, encoding: str, padding: int = 0, big_endian: 
     rows = pixels.reshape(height, -1).view(np.uint8)
     padded = np.zeros((height, rows.shape[1] + padding), np.uint8)
     padded[:, : rows.shape[1]] = rows
-    msg = Image(height=height, width=width, encoding=encoding, is_bigendian=int(big_endian), step=padded.shape[1])
+    msg = Image(
+        height=height, width=width, encoding=encoding, is_bigendian=int(big_endian), step=padded.shape[1]
+    )
     msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
     msg.data = padded.tobytes()
     return serialize_message(msg)
@@ -45,7 +47,9 @@ def _decode(raw: bytes) -> np.ndarray:
         ("mono16", GRAY.astype(np.uint16) << 8, np.dstack([GRAY] * 3)),
     ],
 )
-def test_every_encoding_decodes_to_bgr(encoding: str, pixels: np.ndarray, expected: np.ndarray, padding: int) -> None:
+def test_every_encoding_decodes_to_bgr(
+    encoding: str, pixels: np.ndarray, expected: np.ndarray, padding: int
+) -> None:
     image = _decode(_raw_image(pixels, encoding, padding))
     assert image.dtype == np.uint8 and image.shape == expected.shape
     np.testing.assert_array_equal(image, expected)
@@ -58,7 +62,7 @@ def test_big_endian_mono16() -> None:
 
 
 def test_unsupported_encoding_is_a_clear_error() -> None:
-    with pytest.raises(ImageEncodingError, match="'yuv422'.*publish one of"):
+    with pytest.raises(ImageEncodingError, match=r"'yuv422'.*publish one of"):
         _decode(_raw_image(GRAY, "yuv422"))
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import cv2
@@ -32,7 +33,7 @@ def _drive(frames: int, rng: np.random.Generator) -> np.ndarray:
 def _drifting_estimate(truth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """``truth`` with accumulated relative-motion errors, a 7 % scale error and another origin."""
     poses = [np.eye(4)]
-    for previous, current in zip(truth, truth[1:]):
+    for previous, current in itertools.pairwise(truth):
         step = np.linalg.inv(previous) @ current
         noise = np.eye(4)
         noise[:3, :3] = cv2.Rodrigues(rng.normal(0, 0.002, 3))[0]
@@ -83,11 +84,15 @@ def _devkit_pairs(truth: np.ndarray) -> list[tuple[int, int, float]]:
     return pairs
 
 
-def _evo_segment_errors(est: PosePath3D, ref: PosePath3D, truth: np.ndarray) -> tuple[list[float], list[float]]:
+def _evo_segment_errors(
+    est: PosePath3D, ref: PosePath3D, truth: np.ndarray
+) -> tuple[list[float], list[float]]:
     """evo's relative pose error of every devkit segment, divided by its length."""
     translation, rotation = [], []
     for i, j, length in _devkit_pairs(truth):
-        error = evo_metrics.RPE.rpe_base(ref.poses_se3[i], ref.poses_se3[j], est.poses_se3[i], est.poses_se3[j])
+        error = evo_metrics.RPE.rpe_base(
+            ref.poses_se3[i], ref.poses_se3[j], est.poses_se3[i], est.poses_se3[j]
+        )
         translation.append(float(np.linalg.norm(error[:3, 3])) / length)
         rotation.append(lie_algebra.so3_log_angle(error[:3, :3], degrees=True) / length)
     return translation, rotation
@@ -97,7 +102,9 @@ def _evo_segment_errors(est: PosePath3D, ref: PosePath3D, truth: np.ndarray) -> 
 def test_umeyama_alignment_matches_evo(pair: tuple[np.ndarray, np.ndarray], with_scale: bool) -> None:
     estimate, truth = pair
     ours = metrics.umeyama_alignment(estimate, truth, with_scale)
-    rotation, translation, scale = geometry.umeyama_alignment(estimate[:, :3, 3].T, truth[:, :3, 3].T, with_scale)
+    rotation, translation, scale = geometry.umeyama_alignment(
+        estimate[:, :3, 3].T, truth[:, :3, 3].T, with_scale
+    )
     np.testing.assert_allclose(ours.rotation, rotation, atol=1e-6)
     np.testing.assert_allclose(ours.translation, translation, atol=1e-6)
     assert ours.scale == pytest.approx(scale, abs=1e-6)
@@ -107,8 +114,12 @@ def test_umeyama_alignment_matches_evo(pair: tuple[np.ndarray, np.ndarray], with
 
 def test_ate_matches_evo_with_and_without_scale(pair: tuple[np.ndarray, np.ndarray]) -> None:
     estimate, truth = pair
-    assert metrics.ate_sim3_rmse_m(estimate, truth) == pytest.approx(_evo_ape_rmse(estimate, truth, True), abs=1e-6)
-    assert metrics.ate_se3_rmse_m(estimate, truth) == pytest.approx(_evo_ape_rmse(estimate, truth, False), abs=1e-6)
+    assert metrics.ate_sim3_rmse_m(estimate, truth) == pytest.approx(
+        _evo_ape_rmse(estimate, truth, True), abs=1e-6
+    )
+    assert metrics.ate_se3_rmse_m(estimate, truth) == pytest.approx(
+        _evo_ape_rmse(estimate, truth, False), abs=1e-6
+    )
     # Positions alone give the same ATE: it never uses orientation.
     assert metrics.ate_sim3_rmse_m(estimate[:, :3, 3], truth) == metrics.ate_sim3_rmse_m(estimate, truth)
 
@@ -133,7 +144,9 @@ def test_rpe_of_positions_only_compares_displacements(pair: tuple[np.ndarray, np
     identity orientations on both sides computes the same translation error; rotation is NaN."""
     estimate, truth = pair
     translation, _ = _evo_segment_errors(_positions_only(estimate), _positions_only(truth), truth)
-    assert metrics.rpe_trans_pct(estimate[:, :3, 3], truth) == pytest.approx(100 * np.mean(translation), abs=1e-6)
+    assert metrics.rpe_trans_pct(estimate[:, :3, 3], truth) == pytest.approx(
+        100 * np.mean(translation), abs=1e-6
+    )
     assert np.isnan(metrics.rpe_rot_deg_per_100m(estimate[:, :3, 3], truth))
 
 

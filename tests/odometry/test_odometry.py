@@ -15,25 +15,26 @@ import cv2
 import numpy as np
 import pytest
 
-from visual_odom.trajectory import metrics
+from conftest import SHARED_DATA
 from visual_odom.calibration import estimate_intrinsics, load_calibration
 from visual_odom.odometry import (
     GroundPlaneParams,
     GroundPlaneScale,
     GroundTruthScale,
-    MotionTracker,
     MotionEstimate,
-    TrajectoryEstimator,
+    MotionTracker,
     OdometryError,
     OdometryParams,
     PoseIntegrator,
+    TrajectoryEstimator,
     UnitScale,
 )
+from visual_odom.trajectory import metrics
 from visual_odom.trajectory.files import read_kitti
 from visual_odom.types import CameraIntrinsics
 
-CREEK = Path(__file__).resolve().parents[2] / "shared" / "data" / "creek.mp4"
-"""Real footage without calibration (the project's shared data, beside the repository)."""
+CREEK = SHARED_DATA / "creek.mp4"
+"""Real footage without calibration."""
 KITTI_CAMERA_HEIGHT_M = 1.65
 
 

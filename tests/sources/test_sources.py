@@ -21,7 +21,7 @@ def test_video_frames_at_native_size_and_file_rate(video_file: Path) -> None:
     frames = [item.frame for item in source.items()]
     assert source.frame_count == 40 and len(frames) == 40 and source.has_ground_truth is False
     assert all(f is not None and f.image.shape == (376, 1240, 3) for f in frames)  # never rescaled
-    assert [f.index for f in frames] == list(range(40))  # type: ignore[union-attr]
+    assert [f.number for f in frames] == list(range(40))  # type: ignore[union-attr]
     assert frames[10].stamp_ns == 1_000_000_000  # type: ignore[union-attr]  # 10 fps
     assert len(list(source.items())) == 40  # a second pass starts over
 
@@ -48,7 +48,10 @@ def test_bag_source_pairs_frames_with_ground_truth(kitti_bag: Path, kitti_dir: P
     assert {f.stamp_ns for f in frames} == {t.stamp_ns for t in truth}
     first_png = cv2.imread(str(kitti_dir / "image_0" / "000000.png"))
     np.testing.assert_array_equal(frames[0].image, first_png)
-    assert {i.passthrough[0] for i in items if i.passthrough} >= {topics.KITTI_IMAGE.name, topics.GT_POSE.name}
+    assert {i.passthrough[0] for i in items if i.passthrough} >= {
+        topics.KITTI_IMAGE.name,
+        topics.GT_POSE.name,
+    }
     offsets = [i.offset_s for i in items]
     assert offsets == sorted(offsets) and offsets[0] == 0.0
     assert source.intrinsics is not None and source.intrinsics.fx == pytest.approx(718.856)
@@ -56,7 +59,7 @@ def test_bag_source_pairs_frames_with_ground_truth(kitti_bag: Path, kitti_dir: P
 
 def test_bag_start_offset_skips_the_beginning(kitti_bag: Path) -> None:
     frames = [i.frame for i in open_source(bag=kitti_bag, start_s=1.0).items() if i.frame]
-    assert 8 <= len(frames) <= 11 and frames[0].index == 0
+    assert 8 <= len(frames) <= 11 and frames[0].number == 0
 
 
 def test_exactly_one_input(video_file: Path, kitti_bag: Path) -> None:
@@ -69,10 +72,17 @@ def test_exactly_one_input(video_file: Path, kitti_bag: Path) -> None:
 class _Timeline:
     """A source of 10 frames at 10 Hz, made of real video frames."""
 
-    kind, name, frame_count, intrinsics, has_ground_truth, passthrough_topics = "video", "t", 10, None, False, []
+    kind, name, frame_count, intrinsics, has_ground_truth, passthrough_topics = (
+        "video",
+        "t",
+        10,
+        None,
+        False,
+        [],
+    )
 
     def __init__(self, video_file: Path) -> None:
-        self.items_list = [i for i, _ in zip(open_source(video=video_file).items(), range(10))]
+        self.items_list = [i for i, _ in zip(open_source(video=video_file).items(), range(10), strict=False)]
 
     def items(self):  # type: ignore[no-untyped-def]
         yield from self.items_list
@@ -83,7 +93,9 @@ class _Timeline:
 
 def _record(playback_kwargs: dict, video_file: Path) -> tuple[Playback, list[tuple[float, SourceItem]]]:
     emitted: list[tuple[float, SourceItem]] = []
-    playback = Playback(_Timeline(video_file), lambda item: emitted.append((time.monotonic(), item)), **playback_kwargs)
+    playback = Playback(
+        _Timeline(video_file), lambda item: emitted.append((time.monotonic(), item)), **playback_kwargs
+    )
     return playback, emitted
 
 
@@ -105,7 +117,7 @@ def test_pause_holds_frames_and_restart_starts_over(video_file: Path) -> None:
     playback.resume()
     playback.set_rate(50.0)
     assert playback.finished.wait(timeout=10)
-    assert [item.frame.index for _, item in emitted] == list(range(10))  # type: ignore[union-attr]
+    assert [item.frame.number for _, item in emitted] == list(range(10))  # type: ignore[union-attr]
     playback.restart()
     assert playback.finished.wait(timeout=10) and len(emitted) == 20
     playback.stop()
@@ -118,7 +130,7 @@ def test_lockstep_gate_holds_each_frame(video_file: Path) -> None:
 
     def gate(frame) -> None:  # type: ignore[no-untyped-def]
         with arrived:
-            gated.append(frame.index)
+            gated.append(frame.number)
             arrived.notify_all()
         released.acquire()
 

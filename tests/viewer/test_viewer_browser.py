@@ -20,20 +20,17 @@ from pathlib import Path
 import pytest
 from playwright.sync_api import expect
 
+from conftest import KITTI_FIXTURE, VIDEO_FIXTURE
 from visual_odom.bagtools import kitti_to_bag
 from visual_odom.bundled import EXERCISES
 
-REPO = Path(__file__).resolve().parents[1]
 TEMPLATE = EXERCISES / "template.py"
-KITTI_FIXTURE = REPO / "fixtures" / "kitti00_100f"
-VIDEO_FIXTURE = REPO / "fixtures" / "kitti00_40f.mp4"
 BAG_FRAMES = 30
 URL_LINE = re.compile(r"visual-odom viewer: (http://\S+)")
 TIMEOUT_MS = 20_000
 expect.set_options(timeout=TIMEOUT_MS)
 PANEL_IMAGES = 'img[src^="blob:"]'
 """The Input and Debug panels, in that order (viser shows a GUI image as a blob URL)."""
-
 
 
 def free_port() -> int:
@@ -48,7 +45,10 @@ class Cli:
     def __init__(self, *args: object) -> None:
         self.process = subprocess.Popen(
             [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=os.environ.copy(),
         )
         self.lines: queue.Queue[str] = queue.Queue()
         self.output: list[str] = []
@@ -90,8 +90,6 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Cli, str
     finally:
         code = cli.stop()
         assert code in (0, 130, -15), "".join(cli.output)
-
-
 
 
 @pytest.fixture

@@ -4,15 +4,6 @@ import sqlite3
 from pathlib import Path
 
 import pytest
-from bagfactory import (
-    POSE_TOPIC,
-    POSE_TYPE,
-    TEXT_TOPIC,
-    TEXT_TYPE,
-    pose_stamp_ns,
-    storage_file,
-    write_bag,
-)
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 from rosbags.interfaces import (
     Qos,
@@ -24,9 +15,18 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin
 
-from visual_odom.bus import topics
+from bagfactory import (
+    POSE_TOPIC,
+    POSE_TYPE,
+    TEXT_TOPIC,
+    TEXT_TYPE,
+    pose_stamp_ns,
+    storage_file,
+    write_bag,
+)
 from visual_odom.bagtools import BagReader, kitti_to_bag
 from visual_odom.bagtools.reader import bag_qos, profile_from_bag
+from visual_odom.bus import topics
 from visual_odom.errors import BagError
 
 JAZZY_AND_MCAP = [
@@ -69,10 +69,7 @@ def test_reads_jazzy_and_mcap_bags(
 
 def test_messages_filter_by_topic_and_start(tmp_path: Path) -> None:
     with BagReader(write_bag(tmp_path / "bag")) as reader:
-        read = [
-            (t.name, ns)
-            for t, ns, _ in reader.messages([TEXT_TOPIC, POSE_TOPIC], pose_stamp_ns(1) + 1)
-        ]
+        read = [(t.name, ns) for t, ns, _ in reader.messages([TEXT_TOPIC, POSE_TOPIC], pose_stamp_ns(1) + 1)]
         assert read == [(TEXT_TOPIC, pose_stamp_ns(1) + 1), (POSE_TOPIC, pose_stamp_ns(2))]
         (only,) = list(reader.messages([TEXT_TOPIC]))
         assert reader.deserialize(only[2], TEXT_TYPE).data == "hello"  # type: ignore[attr-defined]
@@ -85,9 +82,7 @@ def test_topic_without_recorded_qos_gets_rclpy_default(tmp_path: Path) -> None:
     assert pose.qos_text == "RELIABLE, VOLATILE, KEEP_LAST 10 (none recorded)"
 
 
-def _recorded(
-    history: QosHistory, depth: int, reliability: QosReliability, durability: QosDurability
-) -> Qos:
+def _recorded(history: QosHistory, depth: int, reliability: QosReliability, durability: QosDurability) -> Qos:
     infinite = QosTime(2147483647, 4294967295)  # what Humble records from Fast DDS
     return Qos(
         history,
@@ -106,9 +101,7 @@ def _recorded(
     ("recorded", "history", "depth", "reliability", "durability"),
     [
         pytest.param(
-            _recorded(
-                QosHistory.UNKNOWN, 0, QosReliability.BEST_EFFORT, QosDurability.TRANSIENT_LOCAL
-            ),
+            _recorded(QosHistory.UNKNOWN, 0, QosReliability.BEST_EFFORT, QosDurability.TRANSIENT_LOCAL),
             HistoryPolicy.KEEP_LAST,
             10,
             ReliabilityPolicy.BEST_EFFORT,
@@ -214,9 +207,7 @@ def test_missing_topic_lists_the_bag_topics(tmp_path: Path) -> None:
 def test_topic_of_another_type(tmp_path: Path) -> None:
     with BagReader(write_bag(tmp_path / "bag")) as reader:
         assert reader.require_topic(POSE_TOPIC, POSE_TYPE).count == 3
-        with pytest.raises(
-            BagError, match=f"{POSE_TOPIC} .* is {POSE_TYPE}, not sensor_msgs/msg/Image"
-        ):
+        with pytest.raises(BagError, match=f"{POSE_TOPIC} .* is {POSE_TYPE}, not sensor_msgs/msg/Image"):
             reader.require_topic(POSE_TOPIC, "sensor_msgs/msg/Image")
 
 

@@ -6,15 +6,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from bagfactory import copy_sequence, storage_file
 from rclpy.qos import ReliabilityPolicy
 from ruamel.yaml import YAML
 
-from visual_odom.bus import topics
+from bagfactory import copy_sequence, storage_file
 from visual_odom.bagtools import BagReader, kitti_to_bag
-from visual_odom.bagtools.kitti import read_kitti_poses, read_kitti_times
+from visual_odom.bagtools.kitti import read_kitti_times
+from visual_odom.bus import topics
 from visual_odom.calibration import KITTI_EXERCISE_INTRINSICS
 from visual_odom.errors import BagError, KittiError
+from visual_odom.trajectory.files import read_kitti
 
 FRAMES = 10
 
@@ -28,9 +29,7 @@ def bag(tmp_path_factory: pytest.TempPathFactory, kitti_dir: Path) -> Path:
 
 def _read(bag: Path, topic: topics.Topic) -> list[tuple[int, object]]:
     with BagReader(bag) as reader:
-        return [
-            (ns, reader.deserialize(raw, t.msgtype)) for t, ns, raw in reader.messages([topic.name])
-        ]
+        return [(ns, reader.deserialize(raw, t.msgtype)) for t, ns, raw in reader.messages([topic.name])]
 
 
 def _stamp_ns(msg: object) -> int:
@@ -78,7 +77,7 @@ def test_images_are_the_pngs(bag: Path, kitti_dir: Path) -> None:
 
 
 def test_ground_truth_is_the_kitti_pose(bag: Path, kitti_dir: Path) -> None:
-    poses = read_kitti_poses(kitti_dir / "poses.txt")[:FRAMES]
+    poses = read_kitti(kitti_dir / "poses.txt")[:, :3, :][:FRAMES]
     messages = _read(bag, topics.GT_POSE)
     assert abs(poses[FRAMES - 1, 2, 3]) > 5  # the car has moved forward (z) by then
     for pose, (_, msg) in zip(poses, messages, strict=True):
@@ -128,7 +127,7 @@ def test_frames_beyond_the_sequence_converts_all(tmp_path: Path, kitti_dir: Path
 
 
 def test_read_kitti_files(kitti_dir: Path) -> None:
-    poses = read_kitti_poses(kitti_dir / "poses.txt")
+    poses = read_kitti(kitti_dir / "poses.txt")[:, :3, :]
     times = read_kitti_times(kitti_dir / "times.txt")
     assert poses.shape == (100, 3, 4) and times.shape == (100,)
     assert poses[1, 2, 3] == pytest.approx(0.8586941)
@@ -164,7 +163,7 @@ def test_missing_p0_line(tmp_path: Path, kitti_dir: Path) -> None:
 def test_malformed_poses(tmp_path: Path, kitti_dir: Path) -> None:
     seq = copy_sequence(kitti_dir, tmp_path / "seq", 2)
     (seq / "poses.txt").write_text("1 0 0 0\n1 0 0 0\n")
-    assert "expected rows of 12" in _kitti_error(seq, tmp_path / "bag")
+    assert "poses.txt:1: expected 12 numbers" in _kitti_error(seq, tmp_path / "bag")
 
 
 def test_undecodable_png_leaves_no_partial_bag(tmp_path: Path, kitti_dir: Path) -> None:

@@ -10,6 +10,7 @@ import pytest
 from evo.core.trajectory import PosePath3D, PoseTrajectory3D
 from evo.tools import file_interface
 
+from visual_odom.geometry import quat_xyzw_from_rotation, rotation_from_quat_xyzw
 from visual_odom.trajectory.files import (
     TrajectoryFileError,
     pose_of,
@@ -19,7 +20,6 @@ from visual_odom.trajectory.files import (
     write_kitti,
     write_tum,
 )
-from visual_odom.geometry import quat_xyzw_from_rotation, rotation_from_quat_xyzw
 from visual_odom.types import StampedPose
 
 
@@ -63,12 +63,16 @@ def test_tum_agrees_with_evo_both_ways(tmp_path: Path, truth: np.ndarray) -> Non
     write_tum(tmp_path / "ours.tum", positions)
     theirs = file_interface.read_tum_trajectory_file(str(tmp_path / "ours.tum"))
     np.testing.assert_allclose(theirs.positions_xyz, truth[:, :3, 3], atol=1e-12)
-    np.testing.assert_allclose(np.array(theirs.poses_se3)[:, :3, :3], [pose_of(p)[:3, :3] for p in positions], atol=1e-12)
+    np.testing.assert_allclose(
+        np.array(theirs.poses_se3)[:, :3, :3], [pose_of(p)[:3, :3] for p in positions], atol=1e-12
+    )
     np.testing.assert_allclose(theirs.timestamps, [p.stamp_ns * 1e-9 for p in positions], rtol=1e-15)
 
     stamps = np.arange(len(truth)) * 0.1
     quat_wxyz = np.roll([quat_xyzw_from_rotation(pose[:3, :3]) for pose in truth], 1, axis=1)
-    file_interface.write_tum_trajectory_file(str(tmp_path / "evo.tum"), PoseTrajectory3D(truth[:, :3, 3], quat_wxyz, stamps))
+    file_interface.write_tum_trajectory_file(
+        str(tmp_path / "evo.tum"), PoseTrajectory3D(truth[:, :3, 3], quat_wxyz, stamps)
+    )
     read = read_tum(tmp_path / "evo.tum")
     assert [p.stamp_ns for p in read] == [round(s * 1e9) for s in stamps]
     np.testing.assert_allclose([p.xyz for p in read], truth[:, :3, 3], atol=1e-12)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import KITTI_FIXTURE, run_cli
+from visual_odom.bundled import REFERENCE
 from visual_odom.evaluation.scoring import METRIC_KEYS, score
 from visual_odom.types import StampedPose
 
@@ -58,6 +59,7 @@ def test_frames_limits_the_run(fixture_bag: Path, tmp_path: Path) -> None:
     assert values["ate_sim3_rmse_m"] is not None
 
 
+@pytest.mark.slow
 def test_eval_needs_ground_truth(tmp_path: Path) -> None:
     from bagfactory import write_bag
 
@@ -76,8 +78,9 @@ def test_score_leaves_rotation_out_for_point_estimates() -> None:
     assert values["frames_total"] == 310 and values["frames_estimated"] == 300 and values["vo_ms_per_frame_median"] == 2.0
 
 
+@pytest.mark.slow
 def test_reference_runs_on_video_without_ground_truth(video_file: Path, tmp_path: Path) -> None:
-    reference = Path(__file__).resolve().parents[1] / "exercises" / "visual_odom" / "reference.py"
+    reference = REFERENCE
     result = run_cli("run", reference, "--video", video_file, "--lockstep", "--no-gui", "--out", tmp_path, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "no ground truth with this input: using --scale unit" in result.stdout

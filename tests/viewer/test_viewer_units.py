@@ -9,8 +9,8 @@ import pytest
 import viser
 import viser.transforms as vtf
 
-from visual_odom.trajectory.metrics import ate_sim3_rmse_m
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
+from visual_odom.trajectory.metrics import ate_sim3_rmse_m
 from visual_odom.viewer._controls import UploadFolder, sanitized_filename, upload_problem
 from visual_odom.viewer._panels import (
     ConsolePanel,
@@ -123,7 +123,9 @@ def test_a_polyline_is_chunked_and_only_its_open_chunk_is_sent_again(server) -> 
             chunks = _sent_segments(line)
             if before is not None:
                 changed = [
-                    len(c) for i, c in enumerate(chunks) if i >= len(before) or not np.array_equal(c, before[i])
+                    len(c)
+                    for i, c in enumerate(chunks)
+                    if i >= len(before) or not np.array_equal(c, before[i])
                 ]
                 sent_per_update.append(sum(changed))
             before = chunks
@@ -159,8 +161,11 @@ def test_the_scene_follows_the_current_pose_and_aligns_the_estimate(server) -> N
     assert chunk.scale == 2.0
     scene.follow = False
     store.add_ground_truth(10 * SEC, (0.0, 0.0, 10.0), (0.0, 0.0, 0.0, 1.0))
-    scene.update(store.read_ground_truth(scene.ground_truth.next_read_start()),
-                 store.read_estimate(scene.estimate.next_read_start()), store.latest_ground_truth_pose())
+    scene.update(
+        store.read_ground_truth(scene.ground_truth.next_read_start()),
+        store.read_estimate(scene.estimate.next_read_start()),
+        store.latest_ground_truth_pose(),
+    )
     np.testing.assert_allclose(scene.world_offset, [-9.0, 0.0, 0.0])  # frozen while not following
     scene.clear()
 

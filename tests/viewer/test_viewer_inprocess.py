@@ -21,10 +21,10 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float32
 
-from conftest import wait_until
+from conftest import KITTI_FIXTURE, wait_until
 from visual_odom.bus import topics
-from visual_odom.errors import VideoError
 from visual_odom.bus.images import encode_image
+from visual_odom.errors import VideoError
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
 from visual_odom.types import ns_to_stamp
 from visual_odom.viewer import Viewer
@@ -98,7 +98,9 @@ class FakeControls:
         ok, _ = capture.read()
         capture.release()
         if not ok:
-            raise VideoError(f"{path.name} holds no frames OpenCV can decode; upload an mp4, avi, mkv or mov video")
+            raise VideoError(
+                f"{path.name} holds no frames OpenCV can decode; upload an mp4, avi, mkv or mov video"
+            )
         name = f"video {path.name}"
         with self.lock:
             self.sources.append(name)
@@ -135,9 +137,15 @@ class Bus:
     def wait_for_viewer(self, viewer_node: Node) -> None:
         """Both sides matched: a BEST_EFFORT reader drops what comes before it knows the writer."""
         for publisher in (self.image, self.debug, self.gt, self.estimate, self.loop_rate):
-            wait_for(lambda p=publisher: p.get_subscription_count() >= 1, what=f"a subscriber on {publisher.topic_name}")
+            wait_for(
+                lambda p=publisher: p.get_subscription_count() >= 1,
+                what=f"a subscriber on {publisher.topic_name}",
+            )
         for subscription in viewer_node.subscriptions:
-            wait_for(lambda s=subscription: s.get_publisher_count() >= 1, what=f"a publisher on {subscription.topic_name}")
+            wait_for(
+                lambda s=subscription: s.get_publisher_count() >= 1,
+                what=f"a publisher on {subscription.topic_name}",
+            )
 
     def publish_pose(self, stamp_ns: int, xyz: tuple[float, float, float]) -> None:
         msg = PoseStamped()
@@ -201,12 +209,12 @@ def shared_viewer(bus: Bus) -> Iterator[ViewerUnderTest]:
 @pytest.fixture
 def under_test(shared_viewer: ViewerUnderTest) -> ViewerUnderTest:
     """The module's viewer with empty trajectories (what the page's Reset button does)."""
-    shared_viewer.viewer._store.reset()
+    shared_viewer.viewer.reset_trajectories()
     return shared_viewer
 
 
 def kitti_truth(count: int) -> np.ndarray:
-    rows = np.loadtxt(Path(__file__).resolve().parents[1] / "fixtures" / "kitti00_100f" / "poses.txt")[:count]
+    rows = np.loadtxt(KITTI_FIXTURE / "poses.txt")[:count]
     return rows.reshape(-1, 3, 4)[:, :, 3]
 
 
@@ -215,7 +223,7 @@ def publish_run(
 ) -> None:
     """Publish poses and estimates in bursts the subscriber's depth-10 queues hold, waiting for
     the viewer to take each burst (``already``: points of the run published before)."""
-    for k, (p, q) in enumerate(zip(truth, estimate)):
+    for k, (p, q) in enumerate(zip(truth, estimate, strict=True)):
         bus.publish_pose(start_ns + k * SEC // 10, tuple(p))
         bus.publish_estimate(start_ns + k * SEC // 10, tuple(q))
         if k % 5 == 4 or k == len(truth) - 1:
@@ -226,7 +234,9 @@ def publish_run(
 # --- the bus side
 
 
-def test_estimates_pair_with_ground_truth_and_the_fit_removes_scale(bus: Bus, under_test: ViewerUnderTest) -> None:
+def test_estimates_pair_with_ground_truth_and_the_fit_removes_scale(
+    bus: Bus, under_test: ViewerUnderTest
+) -> None:
     viewer = under_test.viewer
     truth = kitti_truth(30)
     publish_run(bus, viewer, truth, 0.25 * truth)  # a monocular estimate: right shape, wrong scale
@@ -236,7 +246,9 @@ def test_estimates_pair_with_ground_truth_and_the_fit_removes_scale(bus: Bus, un
     np.testing.assert_allclose(errors.raw, 0.75 * np.linalg.norm(truth, axis=1), atol=1e-6)
 
 
-def test_a_source_that_starts_again_starts_the_trajectories_again(bus: Bus, under_test: ViewerUnderTest) -> None:
+def test_a_source_that_starts_again_starts_the_trajectories_again(
+    bus: Bus, under_test: ViewerUnderTest
+) -> None:
     viewer = under_test.viewer
     truth = kitti_truth(40)
     publish_run(bus, viewer, truth, truth, start_ns=T0 + 100 * SEC)
@@ -270,9 +282,9 @@ def test_the_loop_rate_and_console_reach_the_page_state(bus: Bus, under_test: Vi
     msg = Float32()
     msg.data = 48.5
     bus.loop_rate.publish(msg)
-    wait_for(lambda: viewer._rates().loop_hz == pytest.approx(48.5), what="the loop rate")
+    wait_for(lambda: viewer.page_state().loop_hz == pytest.approx(48.5), what="the loop rate")
     under_test.controls.print("hello from the student")
-    wait_for(lambda: "hello from the student" in viewer._console._html.content, what="the console line")
+    wait_for(lambda: "hello from the student" in viewer.page_state().console_html, what="the console line")
 
 
 def test_a_taken_port_moves_to_the_next_free_one(shared_viewer: ViewerUnderTest) -> None:
@@ -291,8 +303,6 @@ def test_a_taken_port_moves_to_the_next_free_one(shared_viewer: ViewerUnderTest)
 
 
 # --- in a browser
-
-
 
 
 @pytest.fixture
@@ -321,7 +331,7 @@ def test_the_page_shows_status_and_console(page, under_test: ViewerUnderTest) ->
     under_test.controls.print("Traceback (most recent call last):")
     under_test.controls.print('  File "exercise.py", line 3, in <module>')
     open_tab(page, "Console")
-    expect(page.locator(".visual-odom-console")).to_contain_text('line 3, in <module>', timeout=10_000)
+    expect(page.locator(".visual-odom-console")).to_contain_text("line 3, in <module>", timeout=10_000)
 
 
 def test_bad_uploads_are_refused_in_the_page(page, under_test: ViewerUnderTest, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -341,7 +351,7 @@ def test_bad_uploads_are_refused_in_the_page(page, under_test: ViewerUnderTest, 
         chooser.value.set_files(str(path))
         expect(page.get_by_text(message)).to_be_visible(timeout=10_000)
     assert under_test.controls.source_status().name == "bag kitti00"  # the old source plays on
-    assert list(under_test.viewer._page_controls.upload_folder.iterdir()) == []  # refused files are gone
+    assert under_test.viewer.page_state().uploads_kept == []  # refused files are gone
 
 
 def test_controls_reach_the_runtime(page, under_test: ViewerUnderTest) -> None:  # type: ignore[no-untyped-def]
@@ -367,13 +377,18 @@ def test_switching_source_resetting_and_aligning_from_the_page(  # type: ignore[
     publish_run(bus, viewer, truth, 0.5 * truth, start_ns=T0 + 500 * SEC)
     open_tab(page, "Controls")
     page.get_by_text("Align estimate", exact=True).click()
-    wait_for(lambda: viewer._alignment_shown and viewer._scene.estimate._chunks[0].scale == pytest.approx(2.0),
-             what="the estimate drawn through the fit (scale 2)")
+    wait_for(
+        lambda: (
+            (state := viewer.page_state()).alignment_shown
+            and state.estimate_drawn_scale == pytest.approx(2.0)
+        ),
+        what="the estimate drawn through the fit (scale 2)",
+    )
     page.get_by_text("Align estimate", exact=True).click()
-    wait_for(lambda: viewer._scene.estimate._chunks[0].scale == 1.0, what="the estimate drawn as published")
+    wait_for(lambda: viewer.page_state().estimate_drawn_scale == 1.0, what="the estimate drawn as published")
     page.get_by_role("button", name="Reset trajectories").click()
     wait_for(lambda: viewer.trajectory_counts() == (0, 0), what="empty trajectories")
-    wait_for(lambda: viewer._scene.ground_truth.chunk_count == 0, what="an empty scene")
+    wait_for(lambda: viewer.page_state().ground_truth_chunks == 0, what="an empty scene")
     publish_run(bus, viewer, truth[:3], truth[:3], start_ns=T0 + 600 * SEC)
     with controls.lock:
         controls.sources.append("bag other")
@@ -391,12 +406,21 @@ def test_a_bad_image_shows_why_on_its_panel(bus: Bus, under_test: ViewerUnderTes
 
     types = TYPESTORE.types
     msg = types["sensor_msgs/msg/Image"](
-        header=types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="x"),
-        height=2, width=2, encoding="32FC1", is_bigendian=0, step=8, data=np.zeros(16, dtype=np.uint8),
+        header=types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="x"
+        ),
+        height=2,
+        width=2,
+        encoding="32FC1",
+        is_bigendian=0,
+        step=8,
+        data=np.zeros(16, dtype=np.uint8),
     )
     bus.debug.publish(bytes(TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/Image")))
-    panel = under_test.viewer._images._panels["debug"]
-    wait_for(lambda: panel.error is not None and "32FC1" in panel.error, what="the decoding error")
+    wait_for(
+        lambda: "32FC1" in (under_test.viewer.page_state().image_errors["debug"] or ""),
+        what="the decoding error",
+    )
 
 
 def test_a_tab_opened_later_gets_the_whole_trajectory_and_can_download_it(  # type: ignore[no-untyped-def]
@@ -406,7 +430,7 @@ def test_a_tab_opened_later_gets_the_whole_trajectory_and_can_download_it(  # ty
     truth = kitti_truth(100)
     publish_run(bus, viewer, truth, truth + 0.5, start_ns=T0 + 400 * SEC)
     publish_run(bus, viewer, truth * 1.01, truth + 0.5, start_ns=T0 + 410 * SEC, already=100)  # 2 chunks
-    wait_for(lambda: viewer._scene.ground_truth.chunk_count == 2, what="the scene to draw them")
+    wait_for(lambda: viewer.page_state().ground_truth_chunks == 2, what="the scene to draw them")
     context = browser.new_context(viewport={"width": 1280, "height": 900}, accept_downloads=True)
     late = context.new_page()
     late.goto(viewer.url)

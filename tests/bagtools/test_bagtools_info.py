@@ -3,9 +3,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from bagfactory import POSE_TOPIC, POSE_TYPE, TEXT_TOPIC, TEXT_TYPE, storage_file, write_bag
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+from bagfactory import POSE_TOPIC, POSE_TYPE, TEXT_TOPIC, TEXT_TYPE, storage_file, write_bag
 from visual_odom.bagtools import format_info
 from visual_odom.errors import BagError
 

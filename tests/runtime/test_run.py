@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import run_cli
 from visual_odom.bundled import EXERCISES
-from conftest import REPO, run_cli
 
 TEMPLATES = EXERCISES
 
@@ -32,7 +32,10 @@ def _tum(path: Path) -> np.ndarray:
     return np.loadtxt(path, ndmin=2)
 
 
-def test_hal_file_in_lockstep_gets_every_frame_once_and_pairs_ground_truth(kitti_bag: Path, tmp_path: Path) -> None:
+@pytest.mark.slow
+def test_hal_file_in_lockstep_gets_every_frame_once_and_pairs_ground_truth(
+    kitti_bag: Path, tmp_path: Path
+) -> None:
     student = tmp_path / "exercise.py"
     student.write_text(HAL_RECORDING_FRAMES.format(frames=20, height=376, width=1241))
     result = run_cli("run", student, "--bag", kitti_bag, "--lockstep", "--no-gui", "--out", tmp_path / "out")
@@ -49,8 +52,18 @@ def test_hal_file_in_lockstep_gets_every_frame_once_and_pairs_ground_truth(kitti
     assert np.linalg.norm(truth[-1, 1:4]) > 1.0  # the car moved: a stale pairing would show
 
 
+@pytest.mark.slow
 def test_ros2_direct_template_runs_through_the_same_command(kitti_bag: Path, tmp_path: Path) -> None:
-    result = run_cli("run", TEMPLATES / "ros2_direct_template.py", "--bag", kitti_bag, "--lockstep", "--no-gui", "--out", tmp_path)
+    result = run_cli(
+        "run",
+        TEMPLATES / "ros2_direct_template.py",
+        "--bag",
+        kitti_bag,
+        "--lockstep",
+        "--no-gui",
+        "--out",
+        tmp_path,
+    )
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "run.json").read_text())
     assert summary["frames_published"] == 20 and summary["frames_with_estimate"] == 20
@@ -72,7 +85,8 @@ def on_pose(msg):
     out.point.x, out.point.y, out.point.z = msg.pose.position.x, msg.pose.position.y, msg.pose.position.z
     pub.publish(out)
     count += 1
-node.create_subscription(PoseStamped, "/kitti/gt/pose", on_pose, QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+node.create_subscription(PoseStamped, "/kitti/gt/pose", on_pose, best_effort)
 import time
 deadline = time.monotonic() + 60
 while count < 20 and time.monotonic() < deadline:
@@ -84,7 +98,10 @@ rclpy.shutdown()
 """
 
 
-def test_ros2_direct_node_after_importing_webgui_gets_best_effort_ground_truth(kitti_bag: Path, tmp_path: Path) -> None:
+@pytest.mark.slow
+def test_ros2_direct_node_after_importing_webgui_gets_best_effort_ground_truth(
+    kitti_bag: Path, tmp_path: Path
+) -> None:
     student = tmp_path / "direct.py"
     student.write_text(ROS2_DIRECT_AFTER_WEBGUI)
     result = run_cli("run", student, "--bag", kitti_bag, "--rate", "4", "--no-gui", "--out", tmp_path / "out")
@@ -112,6 +129,7 @@ while True:
 """
 
 
+@pytest.mark.slow
 def test_student_exception_shows_traceback_and_runtime_keeps_serving(kitti_bag: Path, tmp_path: Path) -> None:
     student = tmp_path / "crash.py"
     student.write_text(CRASHING)
@@ -126,8 +144,11 @@ def test_student_exception_shows_traceback_and_runtime_keeps_serving(kitti_bag: 
     assert summary["frames_with_estimate"] == 3
 
 
+@pytest.mark.slow
 def test_video_source_runs_the_template(video_file: Path, tmp_path: Path) -> None:
-    result = run_cli("run", TEMPLATES / "template.py", "--video", video_file, "--lockstep", "--no-gui", "--out", tmp_path)
+    result = run_cli(
+        "run", TEMPLATES / "template.py", "--video", video_file, "--lockstep", "--no-gui", "--out", tmp_path
+    )
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "run.json").read_text())
     assert summary["frames_published"] == 40 and summary["frames_with_estimate"] == 40
@@ -142,13 +163,34 @@ def test_video_source_runs_the_template(video_file: Path, tmp_path: Path) -> Non
         (lambda t, bag: ["run", t / "missing.py", "--bag", bag], "student file .*missing.py does not exist"),
         (lambda t, bag: ["run", t / "bad.py", "--bag", bag], r"bad.py:2: SyntaxError: .*fix the file"),
         (lambda t, bag: ["run", TEMPLATES / "template.py", "--bag", t / "nope"], "nope"),
-        (lambda t, bag: ["run", TEMPLATES / "template.py", "--video", t / "bad.py"], "no video frames|cannot open"),
-        (lambda t, bag: ["run", TEMPLATES / "template.py", "--video", t / "empty.mp4"], "no video frames|cannot open"),
-        (lambda t, bag: ["run", TEMPLATES / "template.py", "--bag", bag, "--calib", t / "bad.py"], "P0|calib"),
-        (lambda t, bag: ["run", TEMPLATES / "template.py", "--bag", bag, "--rate", "0"], "rate must be positive"),
+        (
+            lambda t, bag: ["run", TEMPLATES / "template.py", "--video", t / "bad.py"],
+            "no video frames|cannot open",
+        ),
+        (
+            lambda t, bag: ["run", TEMPLATES / "template.py", "--video", t / "empty.mp4"],
+            "no video frames|cannot open",
+        ),
+        (
+            lambda t, bag: ["run", TEMPLATES / "template.py", "--bag", bag, "--calib", t / "bad.py"],
+            "P0|calib",
+        ),
+        (
+            lambda t, bag: ["run", TEMPLATES / "template.py", "--bag", bag, "--rate", "0"],
+            "rate must be positive",
+        ),
     ],
-    ids=["missing-file", "syntax-error", "missing-bag", "not-a-video", "empty-video", "bad-calib", "zero-rate"],
+    ids=[
+        "missing-file",
+        "syntax-error",
+        "missing-bag",
+        "not-a-video",
+        "empty-video",
+        "bad-calib",
+        "zero-rate",
+    ],
 )
+@pytest.mark.slow
 def test_bad_input_is_one_line_and_exit_1(make_args, message: str, kitti_bag: Path, tmp_path: Path) -> None:
     import re
 
@@ -163,7 +205,9 @@ def test_bad_input_is_one_line_and_exit_1(make_args, message: str, kitti_bag: Pa
     assert len(lines) == 1 and lines[0].startswith("visual-odom: error: "), result.stderr
     assert re.search(message, lines[0])
     assert "Traceback" not in result.stderr + result.stdout
-    assert (out / "keep.txt").read_text() == "earlier results" and sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert (out / "keep.txt").read_text() == "earlier results" and sorted(p.name for p in out.iterdir()) == [
+        "keep.txt"
+    ]
 
 
 def _bag_with_wrong_image_type(path: Path) -> Path:
@@ -173,12 +217,15 @@ def _bag_with_wrong_image_type(path: Path) -> Path:
     from visual_odom.bus.images import TYPESTORE
 
     with Writer(path, version=9) as writer:
-        connection = writer.add_connection(topics.KITTI_IMAGE.name, "std_msgs/msg/String", typestore=TYPESTORE)
+        connection = writer.add_connection(
+            topics.KITTI_IMAGE.name, "std_msgs/msg/String", typestore=TYPESTORE
+        )
         msg = TYPESTORE.types["std_msgs/msg/String"](data="not an image")
         writer.write(connection, 1, TYPESTORE.serialize_cdr(msg, "std_msgs/msg/String"))
     return path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["no-metadata", "corrupt-db3", "no-image-topic", "wrong-type"])
 def test_bad_bags_are_one_line_and_exit_1(case: str, kitti_bag: Path, tmp_path: Path) -> None:
     import re
@@ -221,6 +268,7 @@ def _processes_running(path: Path) -> list[int]:
     return found
 
 
+@pytest.mark.slow
 def test_sigterm_stops_everything_and_leaves_no_process(kitti_bag: Path, tmp_path: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
     from conftest import start_cli, stop_cli
 
@@ -243,6 +291,7 @@ def test_sigterm_stops_everything_and_leaves_no_process(kitti_bag: Path, tmp_pat
     assert json.loads((tmp_path / "out" / "run.json").read_text())["frames_published"] > 0  # nothing lost
 
 
+@pytest.mark.slow
 def test_importing_the_hal_only_initialises_rclpy() -> None:
     import subprocess
     import sys
@@ -252,13 +301,18 @@ def test_importing_the_hal_only_initialises_rclpy() -> None:
         "assert rclpy.ok() and hal._client is None\n"
         "print('ok')\n"
     )
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-c", script], check=False, capture_output=True, text=True, timeout=60
+    )
     assert result.returncode == 0 and result.stdout.strip() == "ok", result.stderr
 
 
+@pytest.mark.slow
 def test_video_without_calibration_gets_estimated_intrinsics(video_file: Path, tmp_path: Path) -> None:
     student = tmp_path / "k.py"
-    student.write_text("import json, WebGUI\njson.dump(WebGUI.getCameraMatrix().tolist(), open('k.json', 'w'))\n")
+    student.write_text(
+        "import json, WebGUI\njson.dump(WebGUI.getCameraMatrix().tolist(), open('k.json', 'w'))\n"
+    )
     result = run_cli("run", student, "--video", video_file, "--rate", "10", "--no-gui")
     assert result.returncode == 0, result.stdout + result.stderr
     k = np.array(json.loads((tmp_path / "k.json").read_text()))
@@ -283,6 +337,7 @@ def _logged_stamps(path: Path) -> list[int]:
     return [int(line) for line in path.read_text().split()] if path.exists() else []
 
 
+@pytest.mark.slow
 def test_lockstep_holds_every_frame_on_every_pass_of_a_loop(kitti_bag: Path, tmp_path: Path) -> None:
     from conftest import start_cli, stop_cli, wait_until
 
@@ -299,6 +354,7 @@ def test_lockstep_holds_every_frame_on_every_pass_of_a_loop(kitti_bag: Path, tmp
     assert stamps == (one_pass * 5)[: len(stamps)]  # no frame skipped on the second and third pass
 
 
+@pytest.mark.slow
 def test_a_killed_runtime_leaves_no_student_behind(kitti_bag: Path, tmp_path: Path) -> None:
     from conftest import start_cli, wait_until
 

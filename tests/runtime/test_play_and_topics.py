@@ -5,12 +5,13 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
+import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
+from conftest import run_cli, start_cli, stop_cli, wait_until
 from visual_odom.bundled import EXERCISES
-from conftest import REPO, run_cli, start_cli, stop_cli, wait_until
 from visual_odom.bus import topics
 from visual_odom.types import stamp_to_ns
 
@@ -23,6 +24,7 @@ def _offered(node, name: str) -> dict[str, tuple[str, ReliabilityPolicy, Durabil
     }
 
 
+@pytest.mark.slow
 def test_play_publishes_recorded_qos_and_every_message(kitti_bag: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
     received: dict[str, set[int]] = {"image": set(), "gt": set(), "gt_reliable": set()}
     done = threading.Condition()
@@ -32,6 +34,7 @@ def test_play_publishes_recorded_qos_and_every_message(kitti_bag: Path, ros_node
             with done:
                 received[key].add(stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec))
                 done.notify_all()
+
         return callback
 
     best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -41,10 +44,17 @@ def test_play_publishes_recorded_qos_and_every_message(kitti_bag: Path, ros_node
     player = start_cli("play", kitti_bag, "--rate", "5", "--loop")
     try:
         with done:  # a whole pass of the loop, whenever discovery let us join
-            assert done.wait_for(lambda: len(received["image"]) == 20 and len(received["gt"]) == 20, timeout=60)
+            assert done.wait_for(
+                lambda: len(received["image"]) == 20 and len(received["gt"]) == 20, timeout=60
+            )
         offered_gt = _offered(ros_node, topics.GT_POSE.name)
-        assert list(offered_gt.values()) == [("geometry_msgs/msg/PoseStamped", ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)]
-        assert list(_offered(ros_node, topics.KITTI_IMAGE.name).values())[0][:2] == ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE)
+        assert list(offered_gt.values()) == [
+            ("geometry_msgs/msg/PoseStamped", ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)
+        ]
+        assert next(iter(_offered(ros_node, topics.KITTI_IMAGE.name).values()))[:2] == (
+            "sensor_msgs/msg/Image",
+            ReliabilityPolicy.RELIABLE,
+        )
         assert received["gt_reliable"] == set()  # as with a real KITTI bag: RELIABLE gets nothing
         assert received["gt"] == received["image"]
     finally:
@@ -52,17 +62,46 @@ def test_play_publishes_recorded_qos_and_every_message(kitti_bag: Path, ros_node
     assert code in (0, 130), err
 
 
+@pytest.mark.slow
 def test_every_topic_of_a_running_exercise_has_its_type_and_qos(kitti_bag: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
     # --loop: the run lasts until we stop it, however long discovery takes here
     runner = start_cli("run", EXERCISES / "template.py", "--bag", kitti_bag, "--loop", "--no-gui")
     expected = {
-        topics.IMAGE_RAW.name: ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
-        topics.CAMERA_INFO.name: ("sensor_msgs/msg/CameraInfo", ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL),
-        topics.GT_POSE.name: ("geometry_msgs/msg/PoseStamped", ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE),
-        topics.KITTI_IMAGE.name: ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
-        topics.ESTIMATED_POINT.name: ("geometry_msgs/msg/PointStamped", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
-        topics.IMAGE_DEBUG.name: ("sensor_msgs/msg/Image", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
-        topics.LOOP_RATE.name: ("std_msgs/msg/Float32", ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
+        topics.IMAGE_RAW.name: (
+            "sensor_msgs/msg/Image",
+            ReliabilityPolicy.RELIABLE,
+            DurabilityPolicy.VOLATILE,
+        ),
+        topics.CAMERA_INFO.name: (
+            "sensor_msgs/msg/CameraInfo",
+            ReliabilityPolicy.RELIABLE,
+            DurabilityPolicy.TRANSIENT_LOCAL,
+        ),
+        topics.GT_POSE.name: (
+            "geometry_msgs/msg/PoseStamped",
+            ReliabilityPolicy.BEST_EFFORT,
+            DurabilityPolicy.VOLATILE,
+        ),
+        topics.KITTI_IMAGE.name: (
+            "sensor_msgs/msg/Image",
+            ReliabilityPolicy.RELIABLE,
+            DurabilityPolicy.VOLATILE,
+        ),
+        topics.ESTIMATED_POINT.name: (
+            "geometry_msgs/msg/PointStamped",
+            ReliabilityPolicy.RELIABLE,
+            DurabilityPolicy.VOLATILE,
+        ),
+        topics.IMAGE_DEBUG.name: (
+            "sensor_msgs/msg/Image",
+            ReliabilityPolicy.RELIABLE,
+            DurabilityPolicy.VOLATILE,
+        ),
+        topics.LOOP_RATE.name: (
+            "std_msgs/msg/Float32",
+            ReliabilityPolicy.RELIABLE,
+            DurabilityPolicy.VOLATILE,
+        ),
     }
     try:
         assert wait_until(lambda: all(_offered(ros_node, name) for name in expected), timeout=30)
@@ -74,8 +113,15 @@ def test_every_topic_of_a_running_exercise_has_its_type_and_qos(kitti_bag: Path,
     assert "interrupted" in err
 
 
+@pytest.mark.slow
 def test_info_lists_topics_types_counts_and_qos(kitti_bag: Path) -> None:
     result = run_cli("info", kitti_bag)
     assert result.returncode == 0, result.stderr
-    for text in (topics.KITTI_IMAGE.name, topics.GT_POSE.name, "geometry_msgs/msg/PoseStamped", "BEST_EFFORT", "20"):
+    for text in (
+        topics.KITTI_IMAGE.name,
+        topics.GT_POSE.name,
+        "geometry_msgs/msg/PoseStamped",
+        "BEST_EFFORT",
+        "20",
+    ):
         assert text in result.stdout

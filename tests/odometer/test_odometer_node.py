@@ -29,15 +29,15 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
+from conftest import KITTI_FIXTURE, run_cli, stop_cli, wait_until
 from visual_odom.bundled import EXERCISES
-from conftest import KITTI_FIXTURE, REPO, run_cli, stop_cli, wait_until
 from visual_odom.bus import topics
-from visual_odom.trajectory.metrics import ate_sim3_rmse_m
-from visual_odom.odometer._node import INFO, INFO_KEYS, NODE_NAME, ODOMETRY, POSE, RESET_SERVICE, OdometerNode
-from visual_odom.runtime.runtime import camera_info_message
-from visual_odom.calibration import KITTI_EXERCISE_INTRINSICS
 from visual_odom.bus.images import encode_image
+from visual_odom.calibration import KITTI_EXERCISE_INTRINSICS
 from visual_odom.geometry import rotation_from_quat_xyzw
+from visual_odom.odometer import INFO, INFO_KEYS, NODE_NAME, ODOMETRY, POSE, RESET_SERVICE, OdometerNode
+from visual_odom.runtime.runtime import camera_info_message
+from visual_odom.trajectory.metrics import ate_sim3_rmse_m
 
 REFERENCE_ROS2 = EXERCISES / "reference_ros2.py"
 WAIT_S = 30.0
@@ -68,7 +68,10 @@ def _start_node(*args: str, domain: int | None = None) -> subprocess.Popen[str]:
         env["ROS_DOMAIN_ID"] = str(domain)
     return subprocess.Popen(
         [sys.executable, "-m", "visual_odom.cli", "odometer", *args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
     )
 
 
@@ -94,7 +97,7 @@ def _frames() -> list[tuple[int, np.ndarray]]:
         image = cv2.imread(str(KITTI_FIXTURE / "image_0" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
         if i in BLACK:
             image = np.zeros_like(image)
-        frames.append((1_700_000_000_000_000_000 + int(round(times[i] * 1e9)), image))
+        frames.append((1_700_000_000_000_000_000 + round(times[i] * 1e9), image))
     return frames
 
 
@@ -117,8 +120,15 @@ def _call(client: Any, request: Any) -> Any:
 @pytest.fixture(scope="module")
 def session() -> Iterator[Session]:
     child = _start_node(
-        "--camera-height", str(FLAG_HEIGHT),
-        "--ros-args", "-r", "__node:=odo_flags", "-p", "camera_height:=9.0", "-p", "odom_frame_id:=odom_flags",
+        "--camera-height",
+        str(FLAG_HEIGHT),
+        "--ros-args",
+        "-r",
+        "__node:=odo_flags",
+        "-p",
+        "camera_height:=9.0",
+        "-p",
+        "odom_frame_id:=odom_flags",
         domain=SESSION_DOMAIN,
     )
     contexts, executors, nodes = [], [], []
@@ -139,7 +149,7 @@ def session() -> Iterator[Session]:
         if child.poll() is None:
             child.kill()
             child.communicate()
-        for executor, node, context in zip(executors, nodes, contexts):
+        for executor, node, context in zip(executors, nodes, contexts, strict=True):
             executor.shutdown(timeout_sec=2)
             node.destroy_node()
             rclpy.try_shutdown(context=context)
@@ -147,13 +157,22 @@ def session() -> Iterator[Session]:
 
 def _record(probe: Node, child: subprocess.Popen[str]) -> Session:
     frames = _frames()
-    s = Session([stamp for stamp, _ in frames], defaultdict(dict), defaultdict(dict), defaultdict(dict), None, {}, (0, "", ""))
+    s = Session(
+        [stamp for stamp, _ in frames],
+        defaultdict(dict),
+        defaultdict(dict),
+        defaultdict(dict),
+        None,
+        {},
+        (0, "", ""),
+    )
 
     def keep(store: dict[str, dict[int, Any]], node: str):  # type: ignore[no-untyped-def]
         def callback(msg: Any) -> None:
             with s.lock:
                 store[node][msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec] = msg
                 s.lock.notify_all()
+
         return callback
 
     def keep_info(node: str):  # type: ignore[no-untyped-def]
@@ -161,17 +180,29 @@ def _record(probe: Node, child: subprocess.Popen[str]) -> Session:
             with s.lock:
                 s.info[node][int(next(v.value for v in msg.values if v.key == "stamp_ns"))] = msg
                 s.lock.notify_all()
+
         return callback
 
     subscriptions = []
     for node in NODES:
-        subscriptions.append(probe.create_subscription(ODOMETRY.msg_type, _topic(node, ODOMETRY.name), keep(s.odometry, node), ODOMETRY.qos))
-        subscriptions.append(probe.create_subscription(POSE.msg_type, _topic(node, POSE.name), keep(s.poses, node), POSE.qos))
-        subscriptions.append(probe.create_subscription(INFO.msg_type, _topic(node, INFO.name), keep_info(node), INFO.qos))
+        subscriptions.append(
+            probe.create_subscription(
+                ODOMETRY.msg_type, _topic(node, ODOMETRY.name), keep(s.odometry, node), ODOMETRY.qos
+            )
+        )
+        subscriptions.append(
+            probe.create_subscription(POSE.msg_type, _topic(node, POSE.name), keep(s.poses, node), POSE.qos)
+        )
+        subscriptions.append(
+            probe.create_subscription(INFO.msg_type, _topic(node, INFO.name), keep_info(node), INFO.qos)
+        )
     images = topics.IMAGE_RAW.publisher(probe)
     camera_info = topics.CAMERA_INFO.publisher(probe)
     assert wait_until(
-        lambda: images.get_subscription_count() >= len(NODES) and all(sub.get_publisher_count() >= 1 for sub in subscriptions),
+        lambda: (
+            images.get_subscription_count() >= len(NODES)
+            and all(sub.get_publisher_count() >= 1 for sub in subscriptions)
+        ),
         timeout=WAIT_S,
     ), f"the odometer nodes did not come up: {child.poll() is not None and child.communicate()}"
 
@@ -181,7 +212,9 @@ def _record(probe: Node, child: subprocess.Popen[str]) -> Session:
             camera_info.publish(camera_info_message(KITTI_EXERCISE_INTRINSICS))
         with s.lock:
             answered = s.lock.wait_for(
-                lambda: all(stamp in s.odometry[n] and stamp in s.info[n] and stamp in s.poses[n] for n in NODES),
+                lambda: all(
+                    stamp in s.odometry[n] and stamp in s.info[n] and stamp in s.poses[n] for n in NODES
+                ),
                 timeout=WAIT_S,
             )
         assert answered, f"frame {i}: no odometry from {[n for n in NODES if stamp not in s.odometry[n]]}"
@@ -190,7 +223,13 @@ def _record(probe: Node, child: subprocess.Popen[str]) -> Session:
 
     request = GetParameters.Request(names=["camera_height", "odom_frame_id", "scale"])
     values = _call(probe.create_client(GetParameters, "/odo_flags/get_parameters"), request).values
-    s.flag_node_parameters = dict(zip(request.names, (values[0].double_value, values[1].string_value, values[2].string_value)))
+    s.flag_node_parameters = dict(
+        zip(
+            request.names,
+            (values[0].double_value, values[1].string_value, values[2].string_value),
+            strict=True,
+        )
+    )
     s.flag_node_exit = stop_cli(child)
     return s
 
@@ -231,7 +270,9 @@ def test_twist_is_the_pose_change_over_the_stamp_difference(session: Session) ->
         v = msg.twist.twist.linear
         dt = (session.stamps[i] - session.stamps[i - 1]) / 1e9
         moved = _positions(session, NODE_NAME, range(i - 1, i + 1))
-        assert np.linalg.norm([v.x, v.y, v.z]) * dt == pytest.approx(np.linalg.norm(moved[1] - moved[0]), rel=1e-6)
+        assert np.linalg.norm([v.x, v.y, v.z]) * dt == pytest.approx(
+            np.linalg.norm(moved[1] - moved[0]), rel=1e-6
+        )
         assert 3.0 < v.z < 15.0, (i, v)  # forward (optical z) at a KITTI car's speed, m/s
         w = msg.twist.twist.angular
         assert np.linalg.norm([w.x, w.y, w.z]) < 0.2  # rad/s: the car drives straight here
@@ -246,7 +287,12 @@ def test_reset_pose_brings_the_pose_back_to_the_origin(session: Session) -> None
     assert np.linalg.norm(before) > 5.0
     after = session.poses[NODE_NAME][session.stamps[RESET_AFTER + 1]].pose
     assert [after.position.x, after.position.y, after.position.z] == [0.0, 0.0, 0.0]
-    assert [after.orientation.x, after.orientation.y, after.orientation.z, after.orientation.w] == [0.0, 0.0, 0.0, 1.0]
+    assert [after.orientation.x, after.orientation.y, after.orientation.z, after.orientation.w] == [
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+    ]
     moved = _positions(session, NODE_NAME, range(RESET_AFTER + 2, FRAMES))
     assert 0.0 < moved[0][2] < 2.0 and moved[-1][2] > moved[0][2]  # moving forward again, from the origin
     other = _positions(session, "odo_params", range(RESET_AFTER + 1, RESET_AFTER + 2))[0]
@@ -258,10 +304,21 @@ def test_flags_and_ros_args_set_parameters_and_camera_height_scales_linearly(ses
     default = _positions(session, NODE_NAME, frames)
     assert np.linalg.norm(default[-1]) > 5.0
     # --ros-args -p camera_height:=3 (an integer for a decimal parameter is fine)
-    np.testing.assert_allclose(_positions(session, "odo_params", frames), default * PARAM_HEIGHT / DEFAULT_HEIGHT, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(
+        _positions(session, "odo_params", frames),
+        default * PARAM_HEIGHT / DEFAULT_HEIGHT,
+        rtol=1e-6,
+        atol=1e-9,
+    )
     # --camera-height 3.3 wins over --ros-args -p camera_height:=9.0; the flag is the ROS parameter
-    np.testing.assert_allclose(_positions(session, "odo_flags", frames), default * FLAG_HEIGHT / DEFAULT_HEIGHT, rtol=1e-6, atol=1e-9)
-    assert session.flag_node_parameters == {"camera_height": FLAG_HEIGHT, "odom_frame_id": "odom_flags", "scale": "ground"}
+    np.testing.assert_allclose(
+        _positions(session, "odo_flags", frames), default * FLAG_HEIGHT / DEFAULT_HEIGHT, rtol=1e-6, atol=1e-9
+    )
+    assert session.flag_node_parameters == {
+        "camera_height": FLAG_HEIGHT,
+        "odom_frame_id": "odom_flags",
+        "scale": "ground",
+    }
     assert all(msg.header.frame_id == "odom_flags" for msg in session.odometry["odo_flags"].values())
     assert all(msg.header.frame_id == "odom_flags" for msg in session.poses["odo_flags"].values())
 
@@ -286,23 +343,37 @@ def test_the_node_process_logs_a_lost_episode_once_and_stops_cleanly_on_sigterm(
 )
 def test_bad_parameters_are_one_line_and_exit_1(args: list[str], message: str) -> None:
     result = _start_node(*args)
-    out, err = result.communicate(timeout=WAIT_S)
+    _, err = result.communicate(timeout=WAIT_S)
     assert result.returncode == 1, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("visual-odom: error: "), err
     assert message in lines[0]
 
 
+@pytest.mark.slow
 def test_visual_odom_odometer_hands_its_arguments_to_the_node() -> None:
     result = run_cli("odometer", "--camera-height", "-1", timeout=WAIT_S)
-    assert result.returncode == 1 and "parameter camera_height must be positive" in result.stderr, result.stderr
+    assert result.returncode == 1 and "parameter camera_height must be positive" in result.stderr, (
+        result.stderr
+    )
     result = run_cli("odometer", "--help", timeout=WAIT_S)
     assert result.returncode == 0 and "--camera-height" in result.stdout, result.stderr
 
 
-def _run_reference(tmp_path: Path, *source: object, node_args: tuple[str, ...] = ()) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+def _run_reference(
+    tmp_path: Path, *source: object, node_args: tuple[str, ...] = ()
+) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
     out = tmp_path / "out"
-    result = run_cli("run", REFERENCE_ROS2, *source, "--lockstep", "--no-gui", "--out", out, *(("--", *node_args) if node_args else ()))
+    result = run_cli(
+        "run",
+        REFERENCE_ROS2,
+        *source,
+        "--lockstep",
+        "--no-gui",
+        "--out",
+        out,
+        *(("--", *node_args) if node_args else ()),
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads((out / "run.json").read_text())
     return summary, _tum(out / "estimated.tum"), _tum(out / "groundtruth.tum")
@@ -313,7 +384,9 @@ def _tum(path: Path) -> np.ndarray:
     return np.loadtxt(path, ndmin=2) if text.strip() else np.empty((0, 8))
 
 
-def test_reference_ros2_with_gt_scale_estimates_every_frame_close_to_the_ground_truth(kitti_bag: Path, tmp_path: Path) -> None:
+def test_reference_ros2_with_gt_scale_estimates_every_frame_close_to_the_ground_truth(
+    kitti_bag: Path, tmp_path: Path
+) -> None:
     summary, estimated, truth = _run_reference(tmp_path, "--bag", kitti_bag, node_args=("--scale", "gt"))
     assert summary["frames_published"] == 20 and summary["frames_with_estimate"] == 20
     assert len(estimated) == len(truth) == 20
