@@ -106,7 +106,7 @@ def server():  # type: ignore[no-untyped-def]
 
 
 def _sent_segments(line: Polyline) -> list[np.ndarray]:
-    return [np.asarray(chunk.points) for chunk in line._chunks]
+    return line.sent_segments()
 
 
 def test_a_polyline_is_chunked_and_only_its_open_chunk_is_sent_again(server) -> None:  # type: ignore[no-untyped-def]
@@ -157,8 +157,7 @@ def test_the_scene_follows_the_current_pose_and_aligns_the_estimate(server) -> N
     scene.update(store.read_ground_truth(0), store.read_estimate(0), store.latest_ground_truth_pose())
     np.testing.assert_allclose(scene.world_offset, [-9.0, 0.0, 0.0])  # current pose at the origin
     scene.set_alignment((2.0, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)))
-    chunk = scene.estimate._chunks[0]
-    assert chunk.scale == 2.0
+    assert scene.estimate.drawn_scale == 2.0
     scene.follow = False
     store.add_ground_truth(10 * SEC, (0.0, 0.0, 10.0), (0.0, 0.0, 0.0, 1.0))
     scene.update(

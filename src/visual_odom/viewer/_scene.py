@@ -55,6 +55,10 @@ class Polyline:
     def chunk_count(self) -> int:
         return len(self._chunks)
 
+    def sent_segments(self) -> list[np.ndarray]:
+        """Per chunk, the segments (S×2×3, display frame) last sent to the page."""
+        return [np.asarray(chunk.points) for chunk in self._chunks]
+
     @property
     def drawn_scale(self) -> float | None:
         """The scale the drawn line is shown at (not 1 while an alignment applies); None if empty."""
