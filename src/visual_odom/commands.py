@@ -75,6 +75,7 @@ def run(
     gui: bool = True,
     host: str = "127.0.0.1",
     port: int = 8080,
+    restart_student_each_pass: bool = False,
 ) -> int:
     """Run the student's file (or nothing: ``serve``) against the chosen input."""
     student_path = check_student_file(student_file) if student_file is not None else None
@@ -92,6 +93,7 @@ def run(
         lockstep=lockstep,
         student_path=student_path,
         student_args=student_args,
+        restart_student_each_pass=restart_student_each_pass,
     )
     viewer = None
     try:
@@ -160,8 +162,12 @@ def evaluate(
     intrinsics = load_calibration(calib) if calib is not None else None
     source = open_source(bag=bag, max_frames=frames)
     if not source.has_ground_truth:
-        raise VisualOdomError(f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)")
-    runtime = Runtime(source, calib=intrinsics, lockstep=True, student_path=student_path, student_args=("--scale", scale))
+        raise VisualOdomError(
+            f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)"
+        )
+    runtime = Runtime(
+        source, calib=intrinsics, lockstep=True, student_path=student_path, student_args=("--scale", scale)
+    )
     started = time.monotonic()
     try:
         code = _serve_until_done(runtime, keep_serving=False)
@@ -193,13 +199,22 @@ def evaluate(
 
 def demo(gui: bool = True, host: str = "127.0.0.1", port: int = 8080) -> int:
     """The README's ``make demo``: the reference solution on the bundled KITTI frames, in the
-    viewer (headless: scored in lockstep, as ``eval`` does)."""
+    viewer, looping until Ctrl-C with a fresh reference process per pass, so the page is alive
+    whenever it is opened (headless: scored once in lockstep, as ``eval`` does)."""
     bag = DEMO_DIR / "kitti00_100f"
     if not (bag / "metadata.yaml").is_file():
         kitti_to_bag(DEMO_SEQUENCE, bag)
     if not gui:
         return evaluate(bag, out=DEMO_DIR / "out", json_out=DEMO_DIR / "out" / "metrics.json")
-    return run(REFERENCE, SourceOptions(bag=bag), out=DEMO_DIR / "out", gui=True, host=host, port=port)
+    return run(
+        REFERENCE,
+        SourceOptions(bag=bag, loop=True),
+        out=DEMO_DIR / "out",
+        gui=True,
+        host=host,
+        port=port,
+        restart_student_each_pass=True,
+    )
 
 
 SHUTDOWN_POLL_S = 0.5

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import stat
 
 import numpy as np
@@ -23,6 +24,9 @@ from visual_odom.viewer._panels import (
 )
 from visual_odom.viewer._scene import CHUNK_SEGMENTS, Polyline, TrajectoryScene
 from visual_odom.viewer._trajectories import TrajectoryStore
+from visual_odom.viewer._frames import FrameStore
+from visual_odom.viewer._hints import jump_line, jumps
+from visual_odom.viewer._views import MIN_RADIUS_M, TOP_DIRECTION, fit_camera, fit_distance, in_view
 from visual_odom.viewer._world import (
     camera_wxyz_in_display,
     optical_to_display,
@@ -148,14 +152,18 @@ def test_a_polyline_is_chunked_and_only_its_open_chunk_is_sent_again(server) -> 
     line.clear()
 
 
-def test_the_scene_follows_the_current_pose_and_aligns_the_estimate(server) -> None:  # type: ignore[no-untyped-def]
+def test_the_scene_follows_the_recent_trajectory_and_aligns_the_estimate(server) -> None:  # type: ignore[no-untyped-def]
     store = TrajectoryStore()
     scene = TrajectoryScene(server)
     for k in range(10):
         store.add_ground_truth(k * SEC, (0.0, 0.0, float(k)), (0.0, 0.0, 0.0, 1.0))
         store.add_estimate(k * SEC, (0.0, 0.0, 0.5 * k))
     scene.update(store.read_ground_truth(0), store.read_estimate(0), store.latest_ground_truth_pose())
-    np.testing.assert_allclose(scene.world_offset, [-9.0, 0.0, 0.0])  # current pose at the origin
+    # the recent stretch (here all ten poses, 0 to 9 m forward) and the current pose centred
+    np.testing.assert_allclose(scene.world_offset, [-4.5, 0.0, 0.0])
+    centre, radius = scene.follow_sphere()
+    np.testing.assert_allclose(centre, [0.0, 0.0, 0.0], atol=1e-9)
+    assert radius == max(4.5, MIN_RADIUS_M)
     scene.set_alignment((2.0, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)))
     assert scene.estimate.drawn_scale == 2.0
     scene.follow = False
@@ -165,7 +173,7 @@ def test_the_scene_follows_the_current_pose_and_aligns_the_estimate(server) -> N
         store.read_estimate(scene.estimate.next_read_start()),
         store.latest_ground_truth_pose(),
     )
-    np.testing.assert_allclose(scene.world_offset, [-9.0, 0.0, 0.0])  # frozen while not following
+    np.testing.assert_allclose(scene.world_offset, [-4.5, 0.0, 0.0])  # frozen while not following
     scene.clear()
 
 
@@ -194,31 +202,83 @@ def test_errors_after_the_sim3_fit_vanish_for_a_scaled_rotated_estimate() -> Non
 
 def test_without_ground_truth_the_errors_panel_says_so() -> None:
     empty = errors_of(TrajectoryStore().pairs(), None)
-    assert metrics_markdown(False, 0, empty) == "**Errors** this source has no ground truth"
+    assert metrics_markdown(False, 0, empty) == "**Info** this source has no ground truth: no position errors"
     assert "no estimate paired" in metrics_markdown(True, 10, empty)
 
 
 def test_status_texts() -> None:
     status = SourceStatus("bag kitti", "bag", 42, 100, 9.96, 1.0, False, True, False, True)
-    text = source_markdown(status, Rates(loop_hz=49.5, estimate_hz=None))
-    assert "Frame 42 of 100" in text and "playing" in text and "looping" in text
+    text = source_markdown(status, Rates(source_hz=9.96, loop_hz=49.5, estimate_hz=None), run=3)
+    assert "Frame 42 of 100" in text and "playing" in text and "looping, pass 3" in text
     assert "Source 10.0 Hz" in text and "Student loop 49.5 Hz" in text and "Estimates –" in text
     assert progress_percent(status) == 42.0
     live = status._replace(kind="live", frame_count=None, paused=True)
-    assert "of" not in source_markdown(live, Rates(None, None)).split("\n")[1]
+    assert "of" not in source_markdown(live, Rates(None, None, None)).split("\n")[1]
     assert progress_percent(live) is None
     assert "exited with code 3" in student_markdown(StudentStatus("exited", 3, "/x/my.py"))
     assert "crashed (code 1)" in student_markdown(StudentStatus("crashed", 1, "/x/my.py"))
     assert "running" in student_markdown(StudentStatus("running", None, "/x/my.py"))
 
 
-def test_the_console_keeps_the_last_lines_escaped(server) -> None:  # type: ignore[no-untyped-def]
+def test_the_console_keeps_the_last_lines_escaped_with_time_and_frame(server) -> None:  # type: ignore[no-untyped-def]
     console = ConsolePanel(server.gui, max_lines=3)
     for line in ["one", "two", "<b>three</b>", "Traceback (most recent call last):\n"]:
-        console.add_line(line)
+        console.add_line(line, frame=17)
     assert console.lines() == ["two", "<b>three</b>", "Traceback (most recent call last):"]
     console.flush()
-    assert "&lt;b&gt;three&lt;/b&gt;" in console._html.content and "one" not in console._html.content
+    assert "&lt;b&gt;three&lt;/b&gt;" in console.shown_html and "</span>one<" not in console.shown_html
+    assert re.search(r"\d\d:\d\d:\d\d +f17 </span>two", console.shown_html)
+    assert "break-all" not in console.shown_html  # numbers are never cut mid-token
+    console.add_separator("run 2 · bag kitti", 0)
+    console.flush()
+    assert "run 2 · bag kitti" in console.shown_html
+    console.clear()
+    console.flush()
+    assert console.lines() == [] and "no output" in console.shown_html
+
+
+def test_fit_camera_frames_every_point_from_any_direction_and_from_above() -> None:
+    rng = np.random.default_rng(3)
+    points = rng.uniform([-20, -200, -2], [300, 40, 5], size=(500, 3))
+    fov, aspect = np.deg2rad(50.0), 1.6
+    for direction in ([1.0, 1.0, -1.0], [-3.0, 0.5, -0.2], TOP_DIRECTION):
+        position, look_at = fit_camera(points, np.array(direction), fov, aspect)
+        # viser's camera: optical frame (+z forward, +y down), rolled so that +z of the world is up
+        forward = (look_at - position) / np.linalg.norm(look_at - position)
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        down = np.cross(forward, right)
+        wxyz = vtf.SO3.from_matrix(np.stack([right, down, forward], axis=1)).wxyz
+        assert in_view(points, position, wxyz, fov, aspect).all()
+        assert not in_view(points + 3 * (points.max(0) - points.min(0)), position, wxyz, fov, aspect).all()
+    assert fit_distance(10.0, fov, 1.0) > fit_distance(10.0, fov, 2.0) * 0.99
+
+
+def test_a_jump_of_the_estimate_is_found_at_its_frame() -> None:
+    frames = np.arange(40)
+    positions = np.stack([np.zeros(40), np.zeros(40), 0.8 * frames], axis=1)
+    positions[25:] += [30.0, 0.0, 0.0]
+    found = jumps(frames + 100, positions)
+    assert [j.frame for j in found] == [125]
+    assert found[0].step_m == pytest.approx(np.hypot(30.0, 0.8)) and found[0].median_m == pytest.approx(0.8)
+    assert "Frame 125: the estimate jumped 30.0 m" in jump_line(found[0])
+    assert jumps(frames, np.zeros((40, 3))) == []  # a template that estimates the origin never jumps
+    assert jumps(frames[:4], positions[:4]) == []
+
+
+def test_the_frame_store_numbers_frames_keeps_jpegs_bounded_and_restarts_with_the_stamps() -> None:
+    store = FrameStore(max_frames=5, max_bytes=10_000)
+    for k in range(8):
+        assert store.add("input", (10 + k) * SEC, b"i" * 100) == k
+        store.add("debug", (10 + k) * SEC, b"d" * 100)
+    assert store.count() == 8 and store.newest() == 7 and store.frame_of(12 * SEC) == 2
+    assert store.jpeg("input", 2) is None and store.jpeg("input", 3) == b"i" * 100  # the last five kept
+    assert store.jpeg("debug", 7) == b"d" * 100 and store.kept_bytes() == 1000
+    store.add("input", 20 * SEC, b"x" * 9_950)
+    assert store.kept_bytes() <= 10_000
+    generation = store.generation
+    store.add("input", 1 * SEC, b"i")  # the stamps went back: a new run
+    assert store.generation == generation + 1 and store.count() == 1 and store.frame_of(1 * SEC) == 0
 
 
 def test_uploaded_names_are_sanitised_and_stored_privately() -> None:

@@ -31,11 +31,16 @@ class Playback:
         rate: float = 1.0,
         loop: bool = False,
         gate: Callable[[Frame], None] | None = None,
+        before_pass: Callable[[int], None] | None = None,
     ) -> None:
         _check_rate(rate)
         self.source = source
         self._emit = emit
         self._gate = gate
+        self._before_pass = before_pass
+        self.passes = 0
+        """Passes started (the first is 1): each restart and each loop starts one."""
+        self._step_credit = 0
         self.rate = rate
         self.loop = loop
         self.paused = False
@@ -64,7 +69,15 @@ class Playback:
         self._change(paused=True)
 
     def resume(self) -> None:
-        self._change(paused=False)
+        self._change(paused=False, _step_credit=0)
+
+    def step(self) -> None:
+        """While paused, let exactly one more frame out (in lockstep, once the last one's estimate
+        came); what follows it in the source up to the next frame (its ground truth) goes with it."""
+        with self._wake:
+            if self.paused:
+                self._step_credit += 1
+                self._wake.notify_all()
 
     def set_rate(self, rate: float) -> None:
         _check_rate(rate)
@@ -79,6 +92,7 @@ class Playback:
             if source is not None:
                 self.source = source
             self._generation += 1
+            self._step_credit = 0
             self.finished.clear()
             self._wake.notify_all()
 
@@ -107,6 +121,10 @@ class Playback:
                 generation, source = self._generation, self.source
                 self.error = None
             self.frames_emitted = 0
+            self._last_frame_time = None
+            self.passes += 1
+            if self._before_pass is not None:
+                self._before_pass(self.passes)
             try:
                 completed = self._walk(source, generation)
             except VisualOdomError as err:
@@ -156,6 +174,14 @@ class Playback:
                 if self._generation != generation:
                     return False
                 if self.paused:
+                    # Pause holds the next frame: what came with the last one (its ground truth)
+                    # still goes out, and a step lets one frame through.
+                    if item.frame is None:
+                        return True
+                    if self._step_credit > 0:
+                        self._step_credit -= 1
+                        pace.anchor = None
+                        return True
                     self._wake.wait()
                     pace.anchor = None
                     continue

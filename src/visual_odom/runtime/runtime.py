@@ -40,7 +40,9 @@ DISCOVERY_SETTLE_S = 1.0
 IN_FLIGHT_S = 1.0
 
 
-def resolve_intrinsics(source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None) -> CameraIntrinsics:
+def resolve_intrinsics(
+    source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None
+) -> CameraIntrinsics:
     """The bag's camera_info, else ``--calib``, else the exercise's KITTI matrix for bags and
     live topics, else (video) an estimate from the frame size."""
     if source.intrinsics is not None:
@@ -62,7 +64,20 @@ def camera_info_message(intrinsics: CameraIntrinsics) -> CameraInfo:
     msg.d = [0.0] * 5
     msg.k = [float(v) for v in intrinsics.matrix.reshape(-1)]
     msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    msg.p = [intrinsics.fx, 0.0, intrinsics.cx, 0.0, 0.0, intrinsics.fy, intrinsics.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    msg.p = [
+        intrinsics.fx,
+        0.0,
+        intrinsics.cx,
+        0.0,
+        0.0,
+        intrinsics.fy,
+        intrinsics.cy,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+    ]
     return msg
 
 
@@ -86,6 +101,7 @@ class Runtime:
         student_path: Path | None = None,
         student_args: tuple[str, ...] = (),
         lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S,
+        restart_student_each_pass: bool = False,
     ) -> None:
         configure_middleware()
         self.context = Context()
@@ -106,13 +122,25 @@ class Runtime:
         self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node)
         topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
         topics.ESTIMATED_POSE.subscription(self.node, self._on_estimated_pose)
-        topics.PROCESSING_TIME.subscription(self.node, lambda msg: self.recorder.add_processing_time(msg.data))
+        topics.PROCESSING_TIME.subscription(
+            self.node, lambda msg: self.recorder.add_processing_time(msg.data)
+        )
         if source is None:
             source = open_source(live=True, node=self.node)
         self._add_source(source)
-        self.playback = Playback(source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None)
+        self._restart_student_each_pass = restart_student_each_pass
+        self.playback = Playback(
+            source,
+            self._emit,
+            rate=rate,
+            loop=loop,
+            gate=self._wait_for_estimate if lockstep else None,
+            before_pass=self._before_pass,
+        )
         self.student = (
-            StudentProcess(student_path, self._console_line, self._student_exited, student_args) if student_path else None
+            StudentProcess(student_path, self._console_line, self._student_exited, student_args)
+            if student_path
+            else None
         )
         self._spin_thread = threading.Thread(target=self.executor.spin, name="runtime-executor", daemon=True)
 
@@ -136,13 +164,37 @@ class Runtime:
         # match our writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
         time.sleep(DISCOVERY_SETTLE_S)
 
+    def _before_pass(self, number: int) -> None:
+        """With ``restart_student_each_pass`` (the looping demo), every pass after the first
+        starts a fresh student process, so its estimate starts over with the frames."""
+        if number == 1 or not self._restart_student_each_pass or self.student is None:
+            return
+        self.recorder.reset()
+        self.student.stop()
+        # The old process's readers leave the graph a moment after it ends: wait for that, or
+        # its stale entry would pass for the new process listening.
+        deadline = time.monotonic() + SUBSCRIBER_WAIT_S
+        while self._foreign_readers() and time.monotonic() < deadline:
+            time.sleep(0.02)  # rclpy offers no event for a subscriber leaving
+        self.student.start()
+        self._wait_for_frame_subscriber()
+
+    def _foreign_readers(self) -> int:
+        own = (self.node.get_name(), self.node.get_namespace())
+        readers = self.node.get_subscriptions_info_by_topic(topics.IMAGE_RAW.name)
+        return sum((r.node_name, r.node_namespace) != own for r in readers)
+
     def _student_listens(self) -> bool:
         """Some other node (not ours: the viewer shares it) subscribes to an input topic, and
         our publisher has matched every subscriber the graph shows there."""
         publishers = {topics.IMAGE_RAW.name: self._image_pub, **self._passthrough}
         for name, publisher in publishers.items():
             readers = self.node.get_subscriptions_info_by_topic(name)
-            foreign = [r for r in readers if (r.node_name, r.node_namespace) != (self.node.get_name(), self.node.get_namespace())]
+            foreign = [
+                r
+                for r in readers
+                if (r.node_name, r.node_namespace) != (self.node.get_name(), self.node.get_namespace())
+            ]
             if foreign and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
                 return True
         return False
@@ -179,7 +231,9 @@ class Runtime:
             if item.frame.number == 0:
                 self._publish_intrinsics(item.frame)
             self.recorder.add_frame(item.frame.stamp_ns)
-            self._image_pub.publish(encode_image(item.frame.image, item.frame.stamp_ns, topics.CAMERA_FRAME_ID))
+            self._image_pub.publish(
+                encode_image(item.frame.image, item.frame.stamp_ns, topics.CAMERA_FRAME_ID)
+            )
 
     def _publish_intrinsics(self, first: Frame) -> None:
         intrinsics = resolve_intrinsics(self.playback.source, self._calib, first)
@@ -203,7 +257,11 @@ class Runtime:
         """Lockstep: hold the next frame until the student estimated this one (or timeout)."""
         if self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s) == "timeout":
             self.recorder.lockstep_timeouts += 1
-            log.warning("lockstep: no estimate for frame %d within %.0f s; going on", frame.number, self._lockstep_timeout_s)
+            log.warning(
+                "lockstep: no estimate for frame %d within %.0f s; going on",
+                frame.number,
+                self._lockstep_timeout_s,
+            )
 
     def wait_for_estimate_of_last_frame(self, timeout_s: float) -> None:
         if self.recorder.last_frame_stamp is not None:
@@ -246,7 +304,9 @@ class Runtime:
         if code == 0:
             message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
         else:
-            message = f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
+            message = (
+                f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
+            )
         log.log(logging.WARNING if code else logging.INFO, message)
         for listener in list(self._console_listeners):
             listener(f"[visual-odom] {message}")
@@ -275,6 +335,9 @@ class Runtime:
 
     def resume(self) -> None:
         self.playback.resume()
+
+    def step(self) -> None:
+        self.playback.step()
 
     def restart_source(self) -> None:
         self._start_over()

@@ -29,6 +29,8 @@ MAX_UPLOAD_BYTES = 512 * 1024 * 1024
 newest one), so this bounds the viewer's memory too."""
 _ACCEPT = ",".join(VIDEO_SUFFIXES) + ",video/mp4,video/x-msvideo,video/x-matroska,video/quicktime"
 _NO_SOURCE = "(no source)"
+RATE_RANGE = (0.1, 10.0)
+"""Playback rates the page offers (one slider; its number box takes the same range)."""
 DOWNLOADS = {"Estimate": "estimated", "Ground truth": "groundtruth"}
 """Download button -> file name stem (the names `visual-odom run --out` writes)."""
 
@@ -106,13 +108,14 @@ class Controls:
         on_student_restarted: Callable[[], None],
         on_reset: Callable[[], None],
         on_align: Callable[[bool], None],
-        on_follow: Callable[[bool], None],
+        on_play: Callable[[], None],
         downloads: Callable[[str], str],
         max_upload_bytes: int = MAX_UPLOAD_BYTES,
     ) -> None:
         self._controls = controls
         self._on_source_changed = on_source_changed
         self._on_student_restarted = on_student_restarted
+        self._on_play = on_play
         self._downloads = downloads
         self._max_upload_bytes = max_upload_bytes
         self._uploads = UploadFolder()
@@ -121,13 +124,15 @@ class Controls:
 
         with gui.add_folder("Source"):
             self._playback = gui.add_button_group("Playback", ("Play", "Pause", "Restart"))
+            low, high = RATE_RANGE
             self._rate = gui.add_slider(
                 "Rate",
-                min=0.25,
-                max=4.0,
-                step=0.25,
-                initial_value=status.playback_rate if status else 1.0,
-                hint="Playback speed (1 = as recorded)",
+                min=low,
+                max=high,
+                step=0.1,
+                initial_value=float(min(max(status.playback_rate if status else 1.0, low), high)),
+                marks=((0.1, "0.1×"), (1.0, "1×"), (5.0, "5×"), (10.0, "10×")),
+                hint=f"Playback speed, {low:g}–{high:g}× (1 = as recorded)",
             )
             self._loop = gui.add_checkbox("Loop", status.loop if status else False)
             self._source = gui.add_dropdown("Source", (_NO_SOURCE,), hint="What the runtime plays")
@@ -142,12 +147,9 @@ class Controls:
             self._restart_student = gui.add_button("Restart student", icon=viser.Icon.REFRESH)
             self._stop_student = gui.add_button("Stop student", icon=viser.Icon.PLAYER_STOP, color="red")
             self._student_message = gui.add_markdown("")
-        with gui.add_folder("View"):
+        with gui.add_folder("Trajectories"):
             self._align = gui.add_checkbox(
                 "Align estimate", False, hint="Show the estimate through a Sim(3) fit to the ground truth"
-            )
-            self._follow = gui.add_checkbox(
-                "Follow camera", True, hint="Keep the view centred on the current pose"
             )
             self._reset = gui.add_button("Reset trajectories", icon=viser.Icon.TRASH)
             self._download = gui.add_button_group(
@@ -165,7 +167,6 @@ class Controls:
         self._stop_student.on_click(self._stop_clicked)
         self._reset.on_click(lambda _: on_reset())
         self._align.on_update(lambda event: on_align(event.target.value))
-        self._follow.on_update(lambda event: on_follow(event.target.value))
         self._download.on_click(self._download_clicked)
 
     @property
@@ -200,13 +201,16 @@ class Controls:
             "Pause": self._controls.pause,
             "Restart": self._controls.restart_source,
         }.get(choice)
-        if action is not None:
-            self._run(action, self._source_message, f"{choice} failed")
+        ok = action is not None and self._run(action, self._source_message, f"{choice} failed")
+        if ok and choice == "Play":
+            self._on_play()
 
     def _rate_changed(self, event: viser.GuiEvent[Any]) -> None:
         if event.client is not None:
+            low, high = RATE_RANGE
+            rate = float(min(max(float(event.target.value), low), high))
             self._run(
-                lambda: self._controls.set_playback_rate(float(event.target.value)),
+                lambda: self._controls.set_playback_rate(rate),
                 self._source_message,
                 "Setting the rate failed",
             )

@@ -1,9 +1,11 @@
-"""The two image panels: newest raw message in, a scaled JPEG out at a bounded rate.
+"""The two image panels: raw messages in, a scaled JPEG per frame kept, the newest shown.
 
-Bus callbacks only store the newest serialized message (``offer``); one worker thread decodes,
-scales and hands the image to viser, which JPEG-encodes it on that same thread. Viser keeps
-only the newest value of an image for each tab, so a slow browser skips frames instead of
-queueing them, and nothing here can hold up a publisher.
+Bus callbacks only queue the serialized message (``offer``; a short queue, the oldest dropped
+when the worker falls behind); one worker thread decodes and scales each frame, keeps its JPEG
+in the timeline's ``FrameStore`` and, at a bounded rate, hands the newest image to viser, which
+JPEG-encodes it again on that same thread. Viser keeps only the newest value of an image for
+each tab, so a slow browser skips frames instead of queueing them, and nothing here can hold
+up a publisher. While the timeline shows an earlier frame (``show_frame``) the panels hold it.
 """
 
 from __future__ import annotations
@@ -12,12 +14,14 @@ import logging
 import textwrap
 import threading
 import time
+from collections import deque
 
 import cv2
 import numpy as np
 import viser
 
 from ..bus.images import decode_image
+from ._frames import FrameStore, PanelName
 
 log = logging.getLogger(__name__)
 
@@ -26,6 +30,8 @@ MAX_RATE_HZ = 15.0
 DISPLAY_WIDTH = 640
 """Images wider than this are scaled down to it for display."""
 JPEG_QUALITY = 75
+QUEUE_LENGTH = 16
+"""Messages a panel holds for the worker; beyond that the oldest goes (its frame is not kept)."""
 
 
 def placeholder(text: str, width: int = DISPLAY_WIDTH, height: int = 194) -> np.ndarray:
@@ -47,18 +53,27 @@ def placeholder(text: str, width: int = DISPLAY_WIDTH, height: int = 194) -> np.
     return image
 
 
-def display_rgb(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
-    """A BGR frame scaled down to at most ``width`` pixels wide, as RGB for viser."""
+def display_bgr(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
+    """A BGR frame scaled down to at most ``width`` pixels wide."""
     height, current = bgr.shape[:2]
     if current > width:
         bgr = cv2.resize(bgr, (width, max(1, round(height * width / current))), interpolation=cv2.INTER_AREA)
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return np.ascontiguousarray(bgr)
+
+
+def display_rgb(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
+    """A BGR frame scaled down to at most ``width`` pixels wide, as RGB for viser."""
+    return cv2.cvtColor(display_bgr(bgr, width), cv2.COLOR_BGR2RGB)
 
 
 class _Panel:
     def __init__(self, handle: viser.GuiImageHandle) -> None:
         self.handle = handle
-        self.pending: bytes | None = None
+        self.pending: deque[bytes] = deque(maxlen=QUEUE_LENGTH)
+        self.newest_rgb: np.ndarray | None = None
+        """Newest frame processed but not yet shown (the rate limit held it)."""
+        self.newest_stamp_ns: int | None = None
+        self.dropped = 0
         self.next_due = 0.0
         self.shown = 0
         self.stamp_ns: int | None = None
@@ -70,8 +85,15 @@ class _Panel:
 class ImagePanels:
     """Named image panels fed from the bus; ``start()`` runs the encoder thread."""
 
-    def __init__(self, handles: dict[str, viser.GuiImageHandle], max_rate_hz: float = MAX_RATE_HZ) -> None:
+    def __init__(
+        self,
+        handles: dict[PanelName, viser.GuiImageHandle],
+        store: FrameStore,
+        max_rate_hz: float = MAX_RATE_HZ,
+    ) -> None:
         self._panels = {name: _Panel(handle) for name, handle in handles.items()}
+        self._store = store
+        self._held: int | None = None  # the frame the timeline shows, None: live
         self._period = 1.0 / max_rate_hz
         self._cond = threading.Condition()
         self._stopped = False
@@ -80,24 +102,56 @@ class ImagePanels:
     def start(self) -> None:
         self._thread.start()
 
-    def offer(self, name: str, raw: bytes) -> None:
-        """Keep ``raw`` (a serialized ``sensor_msgs/msg/Image``) as the panel's newest frame."""
+    def offer(self, name: PanelName, raw: bytes) -> None:
+        """Queue ``raw`` (a serialized ``sensor_msgs/msg/Image``) for the panel."""
         with self._cond:
-            self._panels[name].pending = raw
+            panel = self._panels[name]
+            if len(panel.pending) == panel.pending.maxlen:
+                panel.dropped += 1
+            panel.pending.append(raw)
             self._cond.notify()
 
-    def shown(self, name: str) -> tuple[int, int | None]:
+    def show_frame(self, frame: int | None) -> dict[PanelName, bool]:
+        """Hold the panels on the stored ``frame`` (None: back to live); per panel, whether
+        the frame's image was kept."""
+        found: dict[PanelName, bool] = {}
+        with self._cond:
+            self._held = frame
+        for name, panel in self._panels.items():
+            if frame is None:
+                found[name] = True
+                with self._cond:
+                    panel.next_due = 0.0  # the newest frame goes up at once
+                    self._cond.notify()
+                continue
+            jpeg = self._store.jpeg(name, frame)
+            found[name] = jpeg is not None
+            if jpeg is None:
+                what = "input image" if name == "input" else "debug image"
+                panel.handle.image = placeholder(f"no {what} kept for frame {frame}")
+                continue
+            bgr = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+            assert bgr is not None  # we encoded it
+            panel.handle.image = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        return found
+
+    def dropped(self, name: PanelName) -> int:
+        """Messages the worker could not keep up with (their frames are not in the store)."""
+        with self._cond:
+            return self._panels[name].dropped
+
+    def shown(self, name: PanelName) -> tuple[int, int | None]:
         """(frames the panel has displayed, stamp of the newest one in ns)."""
         with self._cond:
             panel = self._panels[name]
             return panel.shown, panel.stamp_ns
 
-    def error(self, name: str) -> str | None:
+    def error(self, name: PanelName) -> str | None:
         """Why the panel's newest image could not be shown (None when it could)."""
         with self._cond:
             return self._panels[name].error
 
-    def size(self, name: str) -> tuple[int, int] | None:
+    def size(self, name: PanelName) -> tuple[int, int] | None:
         """(width, height) of the newest frame the panel showed, as published."""
         with self._cond:
             return self._panels[name].size
@@ -109,37 +163,61 @@ class ImagePanels:
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
 
-    def _next_job(self) -> tuple[_Panel, bytes] | None:
-        """Wait for a panel with a pending frame whose rate limit allows it; None when stopped."""
+    def _next_job(self) -> tuple[PanelName, _Panel, bytes | None] | None:
+        """Wait for a queued message, or for a held-back newest image to come due (no message);
+        None when stopped."""
         with self._cond:
             while not self._stopped:
+                for name, panel in self._panels.items():
+                    if panel.pending:
+                        return name, panel, panel.pending.popleft()
                 now = time.monotonic()
-                waiting = [p for p in self._panels.values() if p.pending is not None]
-                due = [p for p in waiting if p.next_due <= now]
+                held_back = [
+                    (name, p)
+                    for name, p in self._panels.items()
+                    if p.newest_rgb is not None and self._held is None
+                ]
+                due = [(name, p) for name, p in held_back if p.next_due <= now]
                 if due:
-                    panel = min(due, key=lambda p: p.next_due)
-                    raw, panel.pending = panel.pending, None
-                    panel.next_due = now + self._period
-                    assert raw is not None
-                    return panel, raw
-                timeout = min((p.next_due for p in waiting), default=now + 3600.0) - now
-                self._cond.wait(timeout=timeout)
+                    return due[0][0], due[0][1], None
+                timeout = min((p.next_due for _, p in held_back), default=now + 3600.0) - now
+                self._cond.wait(timeout=max(timeout, 0.0))
         return None
 
     def _run(self) -> None:
         while (job := self._next_job()) is not None:
-            panel, raw = job
-            try:
-                stamp_ns, bgr = decode_image(raw)
-            except Exception as err:  # a bad message must not end the panel: show why instead
-                if str(err) != panel.error:
-                    panel.error = str(err)
-                    log.warning("image panel: %s", err)
-                    panel.handle.image = placeholder(f"cannot show this image: {err}")
+            name, panel, raw = job
+            if raw is not None and not self._take(name, panel, raw):
                 continue
-            panel.error = None
-            panel.handle.image = display_rgb(bgr)
+            with self._cond:
+                rgb, now = panel.newest_rgb, time.monotonic()
+                if rgb is None or self._held is not None or panel.next_due > now:
+                    continue
+                panel.newest_rgb = None
+                panel.next_due = now + self._period
+                stamp_ns = panel.newest_stamp_ns
+            panel.handle.image = rgb
             with self._cond:
                 panel.shown += 1
                 panel.stamp_ns = stamp_ns
-                panel.size = (bgr.shape[1], bgr.shape[0])
+
+    def _take(self, name: PanelName, panel: _Panel, raw: bytes) -> bool:
+        """Decode and keep one message's frame; False if it is not an image we can show."""
+        try:
+            stamp_ns, bgr = decode_image(raw)
+        except Exception as err:  # a bad message must not end the panel: show why instead
+            if str(err) != panel.error:
+                panel.error = str(err)
+                log.warning("image panel: %s", err)
+                panel.handle.image = placeholder(f"cannot show this image: {err}")
+            return False
+        small = display_bgr(bgr)
+        ok, jpeg = cv2.imencode(".jpg", small, (cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY))
+        if ok:
+            self._store.add(name, stamp_ns, jpeg.tobytes())
+        with self._cond:
+            panel.error = None
+            panel.newest_rgb = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+            panel.newest_stamp_ns = stamp_ns
+            panel.size = (bgr.shape[1], bgr.shape[0])
+        return True

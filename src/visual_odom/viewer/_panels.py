@@ -1,4 +1,4 @@
-"""Read-only panels: source and student status, trajectory errors with their plot, the console.
+"""Read-only panels: source and student status, trajectory errors, the console.
 
 Each panel keeps the text it last sent and sends again only when it changed, so a steady state
 costs no traffic.
@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import html
 import threading
+import time
 from collections import deque
 from typing import NamedTuple
 
 import numpy as np
 import viser
-import viser.uplot
 
 from ..runtime.controls import SourceStatus, StudentStatus
 from ..trajectory.metrics import Alignment
@@ -21,11 +21,13 @@ from ._trajectories import Pairs
 
 CONSOLE_LINES = 300
 """Lines of the student's output the console keeps."""
-PLOT_POINTS = 1000
-"""Most points sent per plot series; longer runs are thinned evenly."""
 
 
 class Rates(NamedTuple):
+    """Each over a sliding window; None ("–" in the page) when there is nothing to measure."""
+
+    source_hz: float | None
+    """Input frames received per second; None while paused or after the end."""
     loop_hz: float | None
     """The student's loop rate (LOOP_RATE topic), None when not heard from lately."""
     estimate_hz: float | None
@@ -36,7 +38,7 @@ def _hz(value: float | None) -> str:
     return "–" if value is None else f"{value:.1f} Hz"
 
 
-def source_markdown(status: SourceStatus | None, rates: Rates) -> str:
+def source_markdown(status: SourceStatus | None, rates: Rates, run: int = 1) -> str:
     if status is None:
         return "**Source** not available"
     if status.finished:
@@ -48,11 +50,11 @@ def source_markdown(status: SourceStatus | None, rates: Rates) -> str:
     total = f" of {status.frame_count}" if status.frame_count is not None else ""
     extras = [f"×{status.playback_rate:g}"]
     if status.loop:
-        extras.append("looping")
+        extras.append(f"looping, pass {run}")
     return (
         f"**Source** {status.name} · {state} ({', '.join(extras)})  \n"
         f"Frame {status.frame_index}{total}  \n"
-        f"Source {_hz(status.rate_hz)} · Student loop {_hz(rates.loop_hz)} · "
+        f"Source {_hz(rates.source_hz)} · Student loop {_hz(rates.loop_hz)} · "
         f"Estimates {_hz(rates.estimate_hz)}"
     )
 
@@ -103,9 +105,9 @@ def _rmse(errors: np.ndarray) -> float:
 def metrics_markdown(has_ground_truth: bool, ground_truth_points: int, errors: Errors) -> str:
     if not has_ground_truth and (ground_truth_points == 0 or len(errors.raw) == 0):
         # (poses still in flight from the previous source pair with nothing: not this source's)
-        return "**Errors** this source has no ground truth"
+        return "**Info** this source has no ground truth: no position errors"
     if len(errors.raw) == 0:
-        return "**Errors** no estimate paired with the ground truth yet"
+        return "**Info** no estimate paired with the ground truth yet"
     aligned = "–" if errors.aligned is None else f"{_rmse(errors.aligned):.3f} m"
     current_aligned = "" if errors.aligned is None else f" ({errors.aligned[-1]:.3f} m aligned)"
     return (
@@ -122,8 +124,10 @@ class StatusPanel:
         self._progress = gui.add_progress_bar(0.0, visible=False)
         self._student = gui.add_markdown(student_markdown(None))
 
-    def update(self, source: SourceStatus | None, student: StudentStatus | None, rates: Rates) -> None:
-        text = source_markdown(source, rates)
+    def update(
+        self, source: SourceStatus | None, student: StudentStatus | None, rates: Rates, run: int = 1
+    ) -> None:
+        text = source_markdown(source, rates, max(run, 1))
         if self._source.content != text:
             self._source.content = text
         percent = progress_percent(source)
@@ -142,71 +146,56 @@ class StatusPanel:
 
 
 class MetricsPanel:
-    """Current error, ATE RMSE, and the error plot over frames."""
+    """Current error and ATE RMSE (the plot over frames is the timeline's)."""
 
     def __init__(self, gui: viser.GuiApi) -> None:
-        self._text = gui.add_markdown("**Errors** waiting for ground truth")
-        empty = np.zeros(0)
-        self._aligned_shown = False
-        self._plot = gui.add_uplot(
-            (empty, empty, empty),
-            self._series(aligned=False),
-            title="Position error",
-            scales={"x": viser.uplot.Scale(time=False, auto=True)},
-            legend=viser.uplot.Legend(show=True),
-            aspect=2.0,
-            visible=False,
-        )
-        self._plotted = -1
-
-    @staticmethod
-    def _series(aligned: bool) -> tuple[viser.uplot.Series, ...]:
-        # uPlot cannot range a series of NaN: without a fit the aligned series is hidden instead.
-        return (
-            viser.uplot.Series(label="frame"),
-            viser.uplot.Series(label="error (m)", stroke="#dc2828", width=2),
-            viser.uplot.Series(label="aligned (m)", stroke="#2870dc", width=2, show=aligned),
-        )
+        self._text = gui.add_markdown("**Info** waiting for ground truth")
 
     def update(self, has_ground_truth: bool, ground_truth_points: int, errors: Errors) -> None:
         text = metrics_markdown(has_ground_truth, ground_truth_points, errors)
         if self._text.content != text:
             self._text.content = text
-        count = len(errors.raw)
-        if count == self._plotted and errors.aligned is None:
-            return
-        self._plotted = count
-        if count < 2:
-            if self._plot.visible:
-                self._plot.visible = False
-            return
-        keep = np.unique(np.linspace(0, count - 1, min(count, PLOT_POINTS)).round().astype(int))
-        if (errors.aligned is not None) != self._aligned_shown:
-            self._aligned_shown = errors.aligned is not None
-            self._plot.series = self._series(aligned=self._aligned_shown)
-        aligned = errors.aligned if errors.aligned is not None else np.zeros(count)
-        self._plot.data = (errors.frames[keep].astype(np.float64), errors.raw[keep], aligned[keep])
-        if not self._plot.visible:
-            self._plot.visible = True
+
+
+class ConsoleLine(NamedTuple):
+    wall_time: float
+    frame: int | None
+    """The source's frame when the line came (None before the first)."""
+    text: str
+    separator: bool = False
+    """A run start, drawn as a rule."""
 
 
 class ConsolePanel:
-    """The last lines the student's process printed; ``add_line`` is safe from any thread."""
+    """The last lines the student's process printed, each with the time and the source frame,
+    a rule at each run start; ``add_line`` and ``add_separator`` are safe from any thread."""
 
     def __init__(self, gui: viser.GuiApi, max_lines: int = CONSOLE_LINES) -> None:
-        self._lines: deque[str] = deque(maxlen=max_lines)
+        self._lines: deque[ConsoleLine] = deque(maxlen=max_lines)
         self._lock = threading.Lock()
         self._dirty = True
+        self._clear = gui.add_button("Clear console", icon=viser.Icon.ERASER, color="gray")
+        self._clear.on_click(lambda _: self.clear())
         self._html = gui.add_html(self._render([]))
 
-    def add_line(self, line: str) -> None:
+    def add_line(self, line: str, frame: int | None = None) -> None:
         with self._lock:
-            self._lines.append(line.rstrip("\n"))
+            self._lines.append(ConsoleLine(time.time(), frame, line.rstrip("\n")))
+            self._dirty = True
+
+    def add_separator(self, text: str, frame: int | None = None) -> None:
+        with self._lock:
+            self._lines.append(ConsoleLine(time.time(), frame, text, separator=True))
+            self._dirty = True
+
+    def clear(self) -> None:
+        with self._lock:
+            self._lines.clear()
             self._dirty = True
 
     def lines(self) -> list[str]:
         with self._lock:
-            return list(self._lines)
+            return [line.text for line in self._lines]
 
     @property
     def shown_html(self) -> str:
@@ -222,13 +211,32 @@ class ConsolePanel:
         self._html.content = self._render(lines)
 
     @staticmethod
-    def _render(lines: list[str]) -> str:
-        body = html.escape("\n".join(lines)) if lines else "(no output from the student code yet)"
-        # column-reverse keeps the box scrolled to its newest line without any script.
+    def _render_line(line: ConsoleLine) -> str:
+        clock = time.strftime("%H:%M:%S", time.localtime(line.wall_time))
+        frame = "" if line.frame is None else f" f{line.frame}"
+        text = html.escape(line.text)
+        if line.separator:
+            return (
+                '<div style="border-top:1px solid #5a6b7a;margin:0.35em 0 0.15em;color:#8fb6d8;'
+                f'white-space:pre-wrap">── {clock}{frame} · {text}</div>'
+            )
+        return (
+            f'<div style="white-space:pre-wrap;overflow-wrap:normal;word-break:normal">'
+            f'<span style="color:#7d8590;user-select:none">{clock}{frame:>6} </span>{text}</div>'
+        )
+
+    @classmethod
+    def _render(cls, lines: list[ConsoleLine]) -> str:
+        if lines:
+            body = "".join(cls._render_line(line) for line in lines)
+        else:
+            body = '<div style="color:#7d8590">(no output from the student code yet)</div>'
+        # column-reverse keeps the box scrolled to its newest line without any script; long
+        # tokens scroll sideways instead of breaking; the box's height can be dragged.
         return (
             '<div class="visual-odom-console" style="display:flex;flex-direction:column-reverse;'
-            "max-height:22em;overflow:auto;background:#111;color:#ddd;border-radius:4px;"
-            'margin:0 0.5em;padding:0.4em">'
-            '<pre style="margin:0;font-size:0.72em;line-height:1.3;white-space:pre-wrap;'
-            f'word-break:break-all">{body}</pre></div>'
+            "height:24em;min-height:6em;resize:vertical;overflow:auto;background:#111;color:#ddd;"
+            'border-radius:4px;margin:0;padding:0.4em 0.5em">'
+            '<div style="font-family:ui-monospace,monospace;font-size:0.72em;line-height:1.35">'
+            f"{body}</div></div>"
         )

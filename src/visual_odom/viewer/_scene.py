@@ -1,7 +1,10 @@
 """The 3D scene: both trajectories as growing polylines, the current poses, the camera follow.
 
-Following keeps the current pose (ground truth if any, else the estimate) where the tabs
-look: the scene's root node moves, not the tabs' cameras, so every tab keeps its own orbit.
+Following keeps the recent trajectory and the current pose (ground truth if any, else the
+estimate; the frame chosen on the timeline while one is) where the tabs look: the scene's root
+node moves so that the centre of the last ``FOLLOW_WINDOW`` points and the current pose sits at
+the origin, and the viewer backs a tab's camera off when that stretch would not fit in it
+(``follow_sphere``); it never zooms in, so each tab keeps its own orbit and zoom otherwise.
 
 Everything is drawn in the display frame of ``_world`` (z up). A polyline is split into chunks
 of ``CHUNK_SEGMENTS`` segments, one viser line-segments node each: per update only the open
@@ -19,14 +22,17 @@ import numpy as np
 import viser
 import viser.transforms as vtf
 
+from ._legend import ESTIMATE_COLOR, FRAME_MARKER_COLOR, GROUND_TRUTH_COLOR, LayerKey
 from ._trajectories import TrackRead
+from ._views import bounding_sphere
 from ._world import camera_wxyz_in_display, optical_to_display
 
 CHUNK_SEGMENTS = 100
 """Segments per line-segments node."""
-
-GROUND_TRUTH_COLOR = (30, 170, 60)
-ESTIMATE_COLOR = (220, 40, 40)
+FOLLOW_WINDOW = 60
+"""Points of the followed trajectory the follow camera keeps in view (6 s of KITTI at 10 Hz)."""
+GRID_CELL_M = 5.0
+GRID_SECTION_M = 50.0
 _LINE_PIXELS = 3.0
 _IDENTITY_WXYZ = np.array([1.0, 0.0, 0.0, 0.0])
 WORLD = "/world"
@@ -63,6 +69,14 @@ class Polyline:
     def drawn_scale(self) -> float | None:
         """The scale the drawn line is shown at (not 1 while an alignment applies); None if empty."""
         return float(np.ravel(self._chunks[0].scale)[0]) if self._chunks else None
+
+    def drawn_points(self) -> np.ndarray:
+        """The points as the page draws them: through the transform, before the world's offset."""
+        scale, wxyz, position = self._transform
+        drawn: np.ndarray = (
+            scale * vtf.SO3(wxyz).apply(self._points) + position if len(self._points) else self._points
+        )
+        return drawn
 
     @property
     def last_point(self) -> np.ndarray | None:
@@ -155,8 +169,8 @@ class TrajectoryScene:
             width=200.0,
             height=200.0,
             plane="xy",
-            cell_size=5.0,
-            section_size=50.0,
+            cell_size=GRID_CELL_M,
+            section_size=GRID_SECTION_M,
             infinite_grid=True,
             fade_distance=400.0,
         )
@@ -176,8 +190,83 @@ class TrajectoryScene:
         self._est_marker = scene.add_icosphere(
             f"{WORLD}/estimate_position", radius=0.6, color=ESTIMATE_COLOR, visible=False
         )
+        self._frame_gt = scene.add_camera_frustum(
+            f"{WORLD}/timeline_ground_truth_pose",
+            fov=np.deg2rad(40.0),
+            aspect=frustum_aspect,
+            scale=2.4,
+            thickness=3.0,
+            thickness_units="screen",
+            color=FRAME_MARKER_COLOR,
+            visible=False,
+        )
+        self._frame_est = scene.add_icosphere(
+            f"{WORLD}/timeline_estimate_position", radius=0.8, color=FRAME_MARKER_COLOR, visible=False
+        )
+        self._frame_marked = False
+        self._extra_layers: set[LayerKey] = set()
         self._alignment: tuple[float, np.ndarray, np.ndarray] | None = None
         self.follow = True
+
+    # --- the legend's view of the scene
+    def show_layer(self, key: LayerKey, shown: bool) -> None:
+        """The hook for layers drawn elsewhere ("previous_runs", "points"): their legend entry
+        shows while ``shown``."""
+        if shown:
+            self._extra_layers.add(key)
+        else:
+            self._extra_layers.discard(key)
+
+    def layers_shown(self) -> set[LayerKey]:
+        shown = set(self._extra_layers)
+        if self.ground_truth.count:
+            shown.add("ground_truth")
+        if self.estimate.count:
+            shown.add("estimate")
+        if self._frame_marked:
+            shown.add("frame_marker")
+        return shown
+
+    # --- the timeline's frame
+    def mark_frame(
+        self,
+        gt_pose: tuple[np.ndarray, tuple[float, float, float, float]] | None,
+        estimate: np.ndarray | None,
+    ) -> None:
+        """Mark one frame's poses (optical-frame ground-truth position and xyzw, estimated
+        position), or nothing with both None."""
+        self._frame_marked = gt_pose is not None or estimate is not None
+        if gt_pose is not None:
+            self._frame_gt.position = optical_to_display(gt_pose[0])
+            self._frame_gt.wxyz = camera_wxyz_in_display(gt_pose[1])
+        if self._frame_gt.visible != (gt_pose is not None):
+            self._frame_gt.visible = gt_pose is not None
+        if estimate is not None:
+            self._frame_est.position = self._through_alignment(optical_to_display(estimate))
+        if self._frame_est.visible != (estimate is not None):
+            self._frame_est.visible = estimate is not None
+
+    def drawn_points(self) -> np.ndarray:
+        """Every trajectory point where the page draws it (world offset included), display frame."""
+        points = np.concatenate([self.ground_truth.drawn_points(), self.estimate.drawn_points()])
+        drawn: np.ndarray = points + self.world_offset
+        return drawn
+
+    def follow_sphere(self) -> tuple[np.ndarray, float]:
+        """Centre and radius (page coordinates) of what following keeps in view."""
+        centre, radius = bounding_sphere(self._follow_points())
+        return centre + self.world_offset, radius
+
+    def _follow_points(self) -> np.ndarray:
+        if self._frame_marked:
+            marker = self._frame_gt if self._frame_gt.visible else self._frame_est
+            return np.asarray(marker.position).reshape(1, 3)
+        line = self.ground_truth if self.ground_truth.count else self.estimate
+        recent = line.drawn_points()[-FOLLOW_WINDOW:]
+        current = self._gt_pose.position if self._gt_pose.visible else self._newest_estimate()
+        if current is None:
+            return recent
+        return np.concatenate([recent, np.asarray(current).reshape(1, 3)])
 
     @property
     def world_offset(self) -> np.ndarray:
@@ -212,23 +301,26 @@ class TrajectoryScene:
         elif self._est_marker.visible:
             self._est_marker.visible = False
         if self.follow:
-            target = self._gt_pose.position if self._gt_pose.visible else newest_est
-            self._follow(np.zeros(3) if target is None else np.asarray(target))  # nothing yet: the origin
+            points = self._follow_points()
+            # nothing yet: the origin
+            self._follow(bounding_sphere(points)[0] if len(points) else np.zeros(3))
 
     def _newest_estimate(self) -> np.ndarray | None:
         last = self.estimate.last_point
-        if last is None:
-            return None
+        return None if last is None else self._through_alignment(last)
+
+    def _through_alignment(self, point: np.ndarray) -> np.ndarray:
         if self._alignment is None:
-            return last
+            return point
         scale, wxyz, position = self._alignment
-        aligned: np.ndarray = scale * vtf.SO3(wxyz).apply(last) + position
+        aligned: np.ndarray = scale * vtf.SO3(wxyz).apply(point) + position
         return aligned
 
     def set_frustum_aspect(self, aspect: float) -> None:
         """Width over height of the input images, for the ground-truth camera's frustum."""
         if abs(self._gt_pose.aspect - aspect) > 1e-3:
             self._gt_pose.aspect = aspect
+            self._frame_gt.aspect = aspect
 
     def set_alignment(self, alignment: tuple[float, np.ndarray, np.ndarray] | None) -> None:
         """Show the estimate through a display-frame similarity ``(s, wxyz, t)``, or as is (None)."""

@@ -126,6 +126,23 @@ class TrajectoryStore:
                 return None
             return np.array(track.positions[-1]), track.orientations[-1]
 
+    def at(
+        self, stamp_ns: int
+    ) -> tuple[tuple[np.ndarray, tuple[float, float, float, float]] | None, np.ndarray | None]:
+        """The ground-truth pose (position, xyzw) and the estimated position of the frame
+        stamped ``stamp_ns``, where this run has them."""
+        with self._lock:
+            gt, est = self._ground_truth, self._estimate
+            g, e = gt.index_of.get(stamp_ns), est.index_of.get(stamp_ns)
+            pose = None if g is None else (np.array(gt.positions[g]), gt.orientations[g])
+            return pose, None if e is None else np.array(est.positions[e])
+
+    def estimate_by_stamp(self) -> tuple[list[int], np.ndarray]:
+        """Stamps and positions ``(N, 3)`` of the estimated run, in order."""
+        with self._lock:
+            est = self._estimate
+            return list(est.stamps), np.array(est.positions, dtype=np.float64).reshape(-1, 3)
+
     def counts(self) -> tuple[int, int]:
         """(ground-truth points, estimated points) in the current runs."""
         with self._lock:

@@ -1,9 +1,13 @@
 """The web viewer: a viser server fed from the ROS 2 topics and driving ``RuntimeControls``.
 
 Threads: the runtime's executor runs our subscription callbacks, which only store what arrived
-(newest image message, stamped positions, loop rate). The images thread encodes the panels;
-the refresh thread draws the scene (20 Hz), the status (5 Hz), errors and alignment (2 Hz) and
-the console. Viser's own threads serve the page and run the control handlers.
+(image messages, stamped positions, loop rate). The images thread encodes the panels and keeps
+every frame's JPEG for the timeline; the refresh thread draws the scene (20 Hz), the status
+and the follow camera (5 Hz), errors, hints and alignment (2 Hz) and the console. Viser's own
+threads serve the page and run the control handlers.
+
+Page, top to bottom: Scene (legend, follow, fit all, top view), Images, Timeline (error plot,
+frame slider, step buttons, hints), then the Status, Controls and Console tabs.
 
 When trajectories restart: each one by itself when its stamps go back in time (the source
 restarted or looped, or the new source's stamps start earlier); both when the source changes
@@ -26,13 +30,18 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from ..bus import topics
 from ..bus.messages import point_to_stamped, pose_to_stamped
-from ..runtime.controls import RuntimeControls
+from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
 from ..trajectory.metrics import Alignment, umeyama_alignment
+from . import _hints as hints
 from ._controls import MAX_UPLOAD_BYTES, Controls
+from ._frames import FrameStore
 from ._images import JPEG_QUALITY, ImagePanels, placeholder
+from ._legend import ViewPanel
 from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
-from ._scene import TrajectoryScene
+from ._scene import GRID_CELL_M, GRID_SECTION_M, TrajectoryScene
+from ._timeline import Timeline
 from ._trajectories import Pairs, TrajectoryStore
+from ._views import TOP_DIRECTION, fit_camera, fit_distance
 from ._world import similarity_in_display
 
 log = logging.getLogger(__name__)
@@ -42,7 +51,30 @@ STATUS_PERIOD_S = 0.2
 METRICS_PERIOD_S = 0.5
 LOOP_RATE_STALE_S = 3.0
 """A loop rate older than this is shown as unknown (the student stopped or never ticked)."""
-ESTIMATE_RATE_WINDOW_S = 2.0
+RATE_WINDOW_S = 2.0
+"""Source and estimate rates are counted over this sliding window."""
+DEFAULT_VIEW_DIRECTION = np.array([35.0, 25.0, -30.0])
+"""Fit all, for a tab that has not reported its camera yet: the initial camera's direction."""
+HIDE_UPLOAD_TOAST_CSS = (
+    # Viser's upload button announces "File uploaded successfully." in a toast of its own when
+    # the bytes are in, before the runtime has even tried the file: the page's one message for an
+    # upload is ours, under the button. The toast shows while uploading (its progress bar) and
+    # goes once done (the check icon).
+    "<style>.mantine-Notification-root:has(.tabler-icon-check){display:none !important}</style>"
+)
+
+
+class CameraView(NamedTuple):
+    """A tab's camera as the page last reported it (display frame, viser's optical convention)."""
+
+    client_id: int
+    position: np.ndarray
+    look_at: np.ndarray
+    wxyz: np.ndarray
+    fov_y: float
+    aspect: float
+    reported: float
+    """``time.time()`` of the page's last report."""
 
 
 class Viewer:
@@ -64,9 +96,18 @@ class Viewer:
         self._node = node
         self._controls = controls
         self._store = TrajectoryStore()
+        self._frames = FrameStore()
         self._rate_lock = threading.Lock()
         self._loop_rate: tuple[float, float] | None = None  # (Hz, monotonic time received)
         self._estimate_times: deque[float] = deque()
+        self._frame_times: deque[float] = deque()
+        self._last_estimate: float | None = None  # monotonic time of the newest estimate
+        self._timeline_lock = threading.Lock()
+        self._viewing: int | None = None  # the frame the timeline shows; None: live
+        self._run_generation: int | None = None
+        self._run = 0
+        self._source_paused = False
+        self._cameras_reported: set[int] = set()
         self._source_name: str | None = None
         self._has_ground_truth = False
         self._align = False
@@ -84,9 +125,7 @@ class Viewer:
 
         self._group = MutuallyExclusiveCallbackGroup()
         self._subscriptions = [
-            topics.IMAGE_RAW.subscription(
-                node, lambda raw: self._images.offer("input", raw), raw=True, callback_group=self._group
-            ),
+            topics.IMAGE_RAW.subscription(node, self._on_image, raw=True, callback_group=self._group),
             topics.IMAGE_DEBUG.subscription(
                 node, lambda raw: self._images.offer("debug", raw), raw=True, callback_group=self._group
             ),
@@ -94,7 +133,9 @@ class Viewer:
             topics.ESTIMATED_POINT.subscription(node, self._on_estimate, callback_group=self._group),
             topics.LOOP_RATE.subscription(node, self._on_loop_rate, callback_group=self._group),
         ]
-        controls.add_console_listener(self._console.add_line)
+        controls.add_console_listener(lambda line: self._console.add_line(line, self._frames.newest()))
+        self._server.on_client_connect(self._client_connected)
+        self._server.on_client_disconnect(lambda client: self._cameras_reported.discard(client.client_id))
         self._refresher = threading.Thread(target=self._refresh_loop, name="viewer-refresh", daemon=True)
         self._refresher.start()
 
@@ -102,6 +143,15 @@ class Viewer:
     def _build_page(self, max_upload_bytes: int) -> None:
         gui = self._server.gui
         gui.configure_theme(control_width="large", show_logo=False, show_share_button=False)
+        gui.add_html(HIDE_UPLOAD_TOAST_CSS)
+        with gui.add_folder("Scene"):
+            self._view = ViewPanel(
+                gui,
+                on_follow=self._set_follow,
+                on_fit=self._fit_view,
+                grid_cell_m=GRID_CELL_M,
+                grid_section_m=GRID_SECTION_M,
+            )
         with gui.add_folder("Images"):
             input_image = gui.add_image(
                 placeholder(f"waiting for {topics.IMAGE_RAW.name}"),
@@ -115,7 +165,15 @@ class Viewer:
                 format="jpeg",
                 jpeg_quality=JPEG_QUALITY,
             )
-        self._images = ImagePanels({"input": input_image, "debug": debug_image})
+        self._images = ImagePanels({"input": input_image, "debug": debug_image}, self._frames)
+        with gui.add_folder("Timeline"):
+            self._timeline = Timeline(
+                self._server,
+                on_pick=self._pick_frame,
+                on_step=self._step,
+                on_play=self._play,
+                on_pause=self._controls.pause,
+            )
         tabs = gui.add_tab_group()
         with tabs.add_tab("Status", viser.Icon.GAUGE):
             self._status = StatusPanel(gui)
@@ -125,10 +183,10 @@ class Viewer:
                 self._server,
                 self._controls,
                 on_source_changed=self._source_changed_from_page,
-                on_student_restarted=self._store.reset_estimate,
+                on_student_restarted=self._student_restarted_from_page,
                 on_reset=self._store.reset,
                 on_align=self._set_align,
-                on_follow=self._set_follow,
+                on_play=self._go_live,
                 downloads=self._downloads,
                 max_upload_bytes=max_upload_bytes,
             )
@@ -150,6 +208,12 @@ class Viewer:
         self._server.stop()
 
     # --- bus callbacks: store only
+    def _on_image(self, raw: bytes) -> None:
+        self._images.offer("input", raw)
+        now = time.monotonic()
+        with self._rate_lock:
+            self._frame_times.append(now)
+
     def _on_ground_truth(self, msg: object) -> None:
         self._store.add_ground_truth(*pose_to_stamped(msg))
 
@@ -159,26 +223,26 @@ class Viewer:
         now = time.monotonic()
         with self._rate_lock:
             self._estimate_times.append(now)
+            self._last_estimate = now
 
     def _on_loop_rate(self, msg: object) -> None:
         with self._rate_lock:
             self._loop_rate = (float(msg.data), time.monotonic())  # type: ignore[attr-defined]
 
-    def _rates(self) -> Rates:
+    def _rates(self, source: SourceStatus | None = None) -> Rates:
+        """Rates over the last ``RATE_WINDOW_S``; source and estimates "–" while paused or ended."""
         now = time.monotonic()
+        stopped = source is not None and (source.paused or source.finished)
         with self._rate_lock:
-            times = self._estimate_times
-            while times and times[0] < now - ESTIMATE_RATE_WINDOW_S:
-                times.popleft()
-            estimate_hz = None
-            if len(times) >= 2:
-                estimate_hz = (len(times) - 1) / max(times[-1] - times[0], 1e-6)
-            elif times:
-                estimate_hz = 1.0 / ESTIMATE_RATE_WINDOW_S
+            source_hz = None if stopped else _window_rate(self._frame_times, now)
+            estimate_hz = None if stopped else _window_rate(self._estimate_times, now)
             loop_hz = None
             if self._loop_rate is not None and now - self._loop_rate[1] < LOOP_RATE_STALE_S:
                 loop_hz = self._loop_rate[0]
-        return Rates(loop_hz, estimate_hz)
+        return Rates(source_hz, loop_hz, estimate_hz)
+
+    def _client_connected(self, client: viser.ClientHandle) -> None:
+        client.camera.on_update(lambda camera: self._cameras_reported.add(camera.client.client_id))
 
     # --- page actions
     def _source_changed_from_page(self) -> None:
@@ -186,15 +250,88 @@ class Viewer:
         source = self._controls.source_status()
         self._source_name = source.name if source is not None else None
 
+    def _student_restarted_from_page(self) -> None:
+        self._store.reset_estimate()
+        self._console.add_separator("student code restarted from the page", self._frames.newest())
+
     def _set_align(self, on: bool) -> None:
         self._align = on  # the refresh thread applies it: it alone draws the scene
 
     def _set_follow(self, on: bool) -> None:
         self._scene.follow = on
 
+    def _fit_view(self, client: viser.ClientHandle, top: bool) -> None:
+        """Frame every trajectory point in this tab (from above with ``top``); following stops,
+        or it would move the scene out of the frame again."""
+        if self._view.follow.value:
+            self._view.follow.value = False  # type: ignore[misc]  # (viser's props hide the setter)
+        self._scene.follow = False
+        camera = client.camera
+        reported = client.client_id in self._cameras_reported
+        if top:
+            direction = TOP_DIRECTION
+        elif reported:
+            direction = np.asarray(camera.look_at) - np.asarray(camera.position)
+        else:
+            direction = DEFAULT_VIEW_DIRECTION
+        fov, aspect = (camera.fov, camera.aspect) if reported else (np.deg2rad(50.0), 1.5)
+        position, look_at = fit_camera(self._scene.drawn_points(), direction, fov, aspect)
+        with client.atomic():
+            camera.position = position
+            camera.look_at = look_at
+
     def _downloads(self, which: str) -> str:
         """The TUM text of ``estimated`` or ``groundtruth`` (the current runs)."""
         return self._store.estimate_tum() if which == "estimated" else self._store.ground_truth_tum()
+
+    # --- the timeline (viser's thread pool)
+    def _pick_frame(self, frame: int) -> None:
+        """Show ``frame`` (clamped to the run); pauses a playing source."""
+        newest = self._frames.newest()
+        if newest is None:
+            return
+        if not self._source_paused:
+            self._controls.pause()
+            self._source_paused = True
+        frame = int(np.clip(frame, 0, newest))
+        with self._timeline_lock:
+            self._viewing = frame
+            self._show_frame(frame)
+
+    def _step(self, direction: int) -> None:
+        newest = self._frames.newest()
+        if newest is None:
+            return
+        with self._timeline_lock:
+            current = newest if self._viewing is None else self._viewing
+        if direction < 0:
+            self._pick_frame(current - 1)
+        elif current < newest:
+            self._pick_frame(current + 1)
+        elif not self._source_paused:
+            self._pick_frame(newest)  # playing: stop here first
+        else:
+            self._go_live()  # the next frame shows when it comes
+            self._controls.step()
+
+    def _play(self) -> None:
+        self._controls.resume()
+        self._go_live()
+
+    def _go_live(self) -> None:
+        with self._timeline_lock:
+            self._viewing = None
+            self._show_frame(None)
+
+    def _show_frame(self, frame: int | None) -> None:
+        """Panels and scene at ``frame`` (None: live); holds the timeline lock."""
+        self._images.show_frame(frame)
+        stamp = None if frame is None else self._frames.stamp(frame)
+        if stamp is None:
+            self._scene.mark_frame(None, None)
+        else:
+            self._scene.mark_frame(*self._store.at(stamp))
+        self._timeline.set_frames(self._frames.newest(), frame)
 
     # --- the refresh thread
     def _refresh_loop(self) -> None:
@@ -236,9 +373,71 @@ class Viewer:
             if self._source_name is not None and source.name != self._source_name:
                 self._store.reset()
             self._source_name = source.name
+        self._source_paused = bool(source and source.paused)
         self._has_ground_truth = bool(source and source.has_ground_truth)
-        self._status.update(source, student, self._rates())
+        self._note_run(source)
+        rates = self._rates(source)
+        self._status.update(source, student, rates, self._run)
         self._page_controls.refresh(source, student)
+        with self._timeline_lock:
+            if self._viewing is not None and not self._source_paused:
+                self._viewing = None  # played (here or from another tab): live again
+                self._show_frame(None)
+            self._timeline.set_frames(self._frames.newest(), self._viewing)
+            self._timeline.set_info(self._frame_info())
+        self._view.update(self._scene.layers_shown())
+        if self._scene.follow:
+            self._keep_in_view()
+
+    def _note_run(self, source: SourceStatus | None) -> None:
+        """A new run of frames (restart, loop, new source): a rule in the console, live timeline."""
+        generation = self._frames.generation
+        if self._frames.count() == 0 or generation == self._run_generation:
+            return
+        self._run_generation = generation
+        self._run += 1
+        name = source.name if source is not None else "the live topics"
+        self._console.add_separator(f"run {self._run} · {name}", 0)
+        with self._timeline_lock:
+            if self._viewing is not None:
+                self._viewing = None
+                self._show_frame(None)
+
+    def _frame_info(self) -> str:
+        """The timeline's line: the frame shown and its error."""
+        newest = self._frames.newest()
+        if newest is None:
+            return "Waiting for the first frame."
+        if self._viewing is None:
+            state = "paused: ◀ ▶ step, ▶ at the end plays one more frame" if self._source_paused else "live"
+            return f"**Frame {newest}** ({state}) · drag the slider or press ◀ / ▶ (← / →) to look back"
+        stamp = self._frames.stamp(self._viewing)
+        pose, estimate = self._store.at(stamp) if stamp is not None else (None, None)
+        if pose is not None and estimate is not None:
+            error = f"position error {float(np.linalg.norm(estimate - pose[0])):.3f} m"
+        elif estimate is None:
+            error = "no estimate for this frame"
+        else:
+            error = "no ground truth for this frame"
+        return f"**Viewing frame {self._viewing}** of {newest} (paused) · {error} · Play returns to live"
+
+    def _keep_in_view(self) -> None:
+        """Back off a following tab's camera when the recent trajectory would not fit in it."""
+        centre, radius = self._scene.follow_sphere()
+        for client in self._server.get_clients().values():
+            if client.client_id not in self._cameras_reported:
+                continue
+            camera = client.camera
+            position, look_at = np.asarray(camera.position), np.asarray(camera.look_at)
+            distance = float(np.linalg.norm(look_at - position))
+            needed = fit_distance(radius, camera.fov, camera.aspect)
+            off_centre = float(np.linalg.norm(look_at - centre)) > 0.5 * radius
+            if distance >= 0.8 * needed and not off_centre:
+                continue
+            direction = (look_at - position) / max(distance, 1e-9)
+            with client.atomic():
+                camera.position = centre - direction * max(distance, needed)
+                camera.look_at = centre
 
     def _refresh_metrics(self) -> None:
         pairs = self._store.pairs()
@@ -246,11 +445,54 @@ class Viewer:
         errors = errors_of(pairs, fit)
         gt_points, _ = self._store.counts()
         self._metrics.update(self._has_ground_truth, gt_points, errors)
+        jumps = self._jumps()
+        self._timeline.set_errors(errors.frames, errors.raw, errors.aligned, jumps)
+        self._timeline.set_hints(self._hint_lines(jumps))
         if self._align:
             self._scene.set_alignment(
                 None if fit is None else similarity_in_display(fit.scale, fit.rotation, fit.translation)
             )
             self._alignment_shown = True
+
+    def _jumps(self) -> list[hints.Jump]:
+        stamps, positions = self._store.estimate_by_stamp()
+        frames = [self._frames.frame_of(stamp) for stamp in stamps]
+        known = [i for i, frame in enumerate(frames) if frame is not None]
+        if not known:
+            return []
+        return hints.jumps(np.array([frames[i] for i in known]), positions[known])
+
+    def _hint_lines(self, jumps: list[hints.Jump]) -> list[str]:
+        lines = [hints.jump_line(j) for j in sorted(jumps, key=lambda j: -j.step_m)[: hints.SHOWN_JUMPS]]
+        newest = self._frames.newest()
+        if newest is None:
+            return lines
+        source = self._controls.source_status()
+        student = self._controls.student_status()
+        playing = source is not None and not (source.paused or source.finished)
+        rates = self._rates(source)
+        now = time.monotonic()
+        with self._rate_lock:
+            last = self._last_estimate
+        stamps, _ = self._store.estimate_by_stamp()
+        last_frame = self._frames.frame_of(stamps[-1]) if stamps else None
+        frames_since = newest - (last_frame if last_frame is not None else -1)
+        silent_s = (
+            now - last if last is not None else (now - self._frame_times[0] if self._frame_times else 0.0)
+        )
+        if (
+            student is not None
+            and student.state != "none"
+            and hints.is_silent(playing, frames_since, silent_s)
+        ):
+            lines.append(hints.silence_line(newest, last_frame, silent_s))
+        if playing and hints.is_slow_loop(rates.loop_hz, rates.source_hz):
+            assert rates.loop_hz is not None and rates.source_hz is not None
+            lines.append(hints.slow_loop_line(newest, rates.loop_hz, rates.source_hz))
+        skipped = skipped_frames(source, student)
+        if skipped:
+            lines.append(hints.skipped_line(newest, skipped))
+        return lines
 
     # --- for tests and tools
     def reset_trajectories(self) -> None:
@@ -259,8 +501,18 @@ class Viewer:
 
     def page_state(self) -> PageState:
         """What the page shows now, read back from the viewer's side of the page."""
+        with self._timeline_lock:
+            viewing = self._viewing
         return PageState(
             loop_hz=self._rates().loop_hz,
+            legend=self._view.entries_shown,
+            cameras=self.cameras(),
+            drawn_points=self._scene.drawn_points(),
+            follow=self._scene.follow,
+            timeline_frame=viewing,
+            newest_frame=self._frames.newest(),
+            hints=self._timeline.hints_text,
+            console_lines=self._console.lines(),
             console_html=self._console.shown_html,
             uploads_kept=sorted(p.name for p in self._page_controls.upload_folder.iterdir()),
             alignment_shown=self._alignment_shown,
@@ -268,6 +520,25 @@ class Viewer:
             ground_truth_chunks=self._scene.ground_truth.chunk_count,
             image_errors={name: self._images.error(name) for name in ("input", "debug")},
         )
+
+    def cameras(self) -> list[CameraView]:
+        """The camera of every tab that has reported one."""
+        views = []
+        for client in self._server.get_clients().values():
+            if client.client_id in self._cameras_reported:
+                camera = client.camera
+                views.append(
+                    CameraView(
+                        client.client_id,
+                        np.array(camera.position),
+                        np.array(camera.look_at),
+                        np.array(camera.wxyz),
+                        float(camera.fov),
+                        float(camera.aspect),
+                        float(camera.update_timestamp),
+                    )
+                )
+        return views
 
     def errors(self) -> Errors:
         """The current errors of the paired frames (what the Status tab shows)."""
@@ -288,6 +559,18 @@ class PageState(NamedTuple):
 
     loop_hz: float | None
     """The student's loop rate shown (``Frequency.tick``)."""
+    legend: list[str]
+    """Labels of the legend's entries shown."""
+    cameras: list[CameraView]
+    drawn_points: np.ndarray
+    """Every trajectory point where the page draws it (N×3)."""
+    follow: bool
+    timeline_frame: int | None
+    """The frame the timeline shows; None: live."""
+    newest_frame: int | None
+    hints: str
+    """The hints' markdown under the timeline."""
+    console_lines: list[str]
     console_html: str
     """The console panel's content as the page has it."""
     uploads_kept: list[str]
@@ -298,6 +581,25 @@ class PageState(NamedTuple):
     ground_truth_chunks: int
     image_errors: dict[str, str | None]
     """Per image panel (``input``, ``debug``): why its newest image is not shown, if it is not."""
+
+
+def _window_rate(times: deque[float], now: float) -> float | None:
+    """Events per second over the last ``RATE_WINDOW_S`` (drops older times); None without two."""
+    while times and times[0] < now - RATE_WINDOW_S:
+        times.popleft()
+    if len(times) < 2:
+        return None
+    return (len(times) - 1) / max(times[-1] - times[0], 1e-6)
+
+
+def skipped_frames(source: SourceStatus | None, student: StudentStatus | None) -> int | None:
+    """Frames the student skipped, where the runtime counts them: the hook for the student-loop
+    work, read as a ``frames_skipped`` field of either status (absent: None)."""
+    for status in (source, student):
+        value = getattr(status, "frames_skipped", None)
+        if isinstance(value, int):
+            return value
+    return None
 
 
 def _fit(pairs: Pairs) -> Alignment | None:
