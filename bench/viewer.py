@@ -154,7 +154,7 @@ def run_with_gui(bag: Path, student: Path, log: Path, frames: int, browser) -> f
         wait_for_log(log, lambda rows: len(rows) >= frames)  # the first pass, before the page watched
         page.get_by_role("tab", name="Controls").click()
         page.get_by_role("button", name="Restart", exact=True).click()  # the watched pass
-        page.get_by_role("tab", name="Status").click()
+        page.get_by_role("tab", name="Timeline").click()
         wait_for_log(log, lambda rows: len(rows) > frames and len(last_pass(log)) >= frames)
         page.close()
         taken = last_pass(log)

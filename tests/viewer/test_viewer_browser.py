@@ -42,13 +42,14 @@ def free_port() -> int:
 class Cli:
     """``visual-odom run`` in a child process; its output is drained (and kept) by two threads."""
 
-    def __init__(self, *args: object) -> None:
+    def __init__(self, *args: object, cwd: Path | None = None) -> None:
         self.process = subprocess.Popen(
             [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
             env=os.environ.copy(),
+            cwd=cwd,
         )
         self.lines: queue.Queue[str] = queue.Queue()
         self.output: list[str] = []
@@ -165,7 +166,7 @@ def test_an_uploaded_video_becomes_the_source(page) -> None:  # type: ignore[no-
         page.get_by_role("button", name="Upload video").click()
     chooser.value.set_files(str(VIDEO_FIXTURE))
     expect(page.get_by_text(f"Playing uploaded {VIDEO_FIXTURE.name}")).to_be_visible()
-    page.get_by_role("tab", name="Status").click()
+    page.get_by_role("tab", name="Timeline").click()
     expect(page.get_by_text(f"Source video {VIDEO_FIXTURE.name}")).to_be_visible()
     expect(page.get_by_text("of 40")).to_be_visible()
     expect(page.get_by_text("this source has no ground truth")).to_be_visible()
@@ -184,11 +185,11 @@ def test_the_student_code_stops_and_restarts_from_the_page(page) -> None:  # typ
 
     page.get_by_role("tab", name="Controls").click()
     page.get_by_role("button", name="Stop student").click()
-    page.get_by_role("tab", name="Status").click()
+    page.get_by_role("tab", name="Timeline").click()
     expect(page.get_by_text(re.compile(r"Student code exited with code"))).to_be_visible()
     expect(page.get_by_text("Estimates –")).to_be_visible()  # nobody estimates any more
     page.get_by_role("tab", name="Controls").click()
     page.get_by_role("button", name="Restart student").click()
-    page.get_by_role("tab", name="Status").click()
+    page.get_by_role("tab", name="Timeline").click()
     expect(page.get_by_text("Student code running")).to_be_visible()
     expect(page.get_by_text(re.compile(r"Estimates \d+\.\d Hz"))).to_be_visible()  # the new process works

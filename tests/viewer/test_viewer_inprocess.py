@@ -28,10 +28,15 @@ from visual_odom.errors import VideoError
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
 from visual_odom.types import ns_to_stamp
 from visual_odom.viewer import Viewer
+from visual_odom.viewer._viewer import CameraView
+from visual_odom.viewer._views import in_view
 
 SEC = 1_000_000_000
 T0 = 1_700_000_000 * SEC
 UPLOAD_LIMIT = 64 * 1024
+SCREENSHOTS = KITTI_FIXTURE.parents[1] / "build" / "screenshots"
+"""Screenshots of the features, saved by the tests (two of them are in the README, via docs/)."""
+SCREENSHOTS.mkdir(parents=True, exist_ok=True)
 
 
 def wait_for(predicate: Callable[[], object], timeout: float = 20.0, what: str = "condition") -> None:
@@ -74,6 +79,9 @@ class FakeControls:
 
     def resume(self) -> None:
         self._record("resume")
+
+    def step(self) -> None:
+        self._record("step")
 
     def restart_source(self) -> None:
         self._record("restart_source")
@@ -456,3 +464,58 @@ def test_a_tab_opened_later_gets_the_whole_trajectory_and_can_download_it(  # ty
         assert sorted(chunks) == [f"/world/{line}/chunk_00000", f"/world/{line}/chunk_00001"]
         assert sum(chunks.values()) == 199  # every segment of the 200-point runs
     context.close()
+
+
+def _forward(wxyz: np.ndarray) -> np.ndarray:
+    """Viewing direction of a viser camera (its optical +z) in the display frame."""
+    import viser.transforms as vtf
+
+    forward: np.ndarray = vtf.SO3(np.asarray(wxyz)).apply(np.array([0.0, 0.0, 1.0]))
+    return forward
+
+
+def _browser_camera_after(viewer: Viewer, clicked: float) -> CameraView:
+    """The tab's camera once the page has reported it back after our change (the setter stamps
+    the server's copy at once; the browser's own report comes after it)."""
+    first: list[float] = []
+
+    def reported_again() -> bool:
+        cameras = viewer.page_state().cameras
+        if len(cameras) != 1 or cameras[0].reported <= clicked:
+            return False
+        if not first:
+            first.append(cameras[0].reported)
+        return cameras[0].reported != first[0]
+
+    wait_for(reported_again, what="the page's camera after the click")
+    return viewer.page_state().cameras[0]
+
+
+def test_fit_all_and_top_view_put_every_trajectory_point_in_the_viewport(  # type: ignore[no-untyped-def]
+    page, bus: Bus, under_test: ViewerUnderTest
+) -> None:
+    from playwright.sync_api import expect
+
+    viewer = under_test.viewer
+    truth = kitti_truth(100)
+    estimate = truth * [1.3, 1.0, 1.3] + [4.0, 0.0, -6.0]  # drifting off to one side
+    publish_run(bus, viewer, truth, estimate, start_ns=T0 + 400 * SEC)
+    wait_for(lambda: len(viewer.page_state().drawn_points) == 200, what="both trajectories drawn")
+    wait_for(lambda: len(viewer.page_state().cameras) == 1, what="the tab's camera")
+    expect(page.locator('[data-legend="ground_truth"]')).to_contain_text("Ground truth")
+    expect(page.locator('[data-legend="estimate"]')).to_contain_text("Estimate")
+    assert viewer.page_state().legend[:2] == [
+        "Ground truth (frustum: current camera)",
+        "Estimate (dot: current position)",
+    ]
+    for button in ("Fit all", "Top view"):
+        clicked = time.time()
+        page.get_by_role("button", name=button).click()
+        camera = _browser_camera_after(viewer, clicked)
+        state = viewer.page_state()
+        assert not state.follow  # following would move the scene out of the frame again
+        inside = in_view(state.drawn_points, camera.position, camera.wxyz, camera.fov_y, camera.aspect)
+        assert inside.all(), f"{button}: {int((~inside).sum())} points outside the viewport"
+        if button == "Top view":
+            assert _forward(camera.wxyz)[2] < -0.99  # looking down the display z
+        page.screenshot(path=str(SCREENSHOTS / f"{button.lower().replace(' ', '_')}.png"))

@@ -1,7 +1,7 @@
 """The timeline: the error plot over frames, a frame slider under it on the same x range, step
 buttons and the hints.
 
-Moving the slider (or ◀ / ▶, or the ← / → keys) pauses the source and shows frame k: the
+Moving the slider (or ◀ / ▶, or the P / N keys) pauses the source and shows frame k: the
 viewer puts frame k's stored images in the panels and marks its poses in the scene. ▶ at the
 newest frame of a paused source asks the runtime for exactly one more frame (in lockstep, once
 the student has estimated the last one). Play goes back to live. The state is shared: every tab
@@ -47,8 +47,8 @@ class Timeline:
             (empty, empty, empty, empty),
             self._series(aligned=False),
             title="Position error per frame",
-            scales=self._scales(1),
-            legend=viser.uplot.Legend(show=True, live=True),
+            scales=self._scales(1, 1.0),
+            legend=viser.uplot.Legend(show=True, live=False),
             cursor=viser.uplot.Cursor(show=True, drag=viser.uplot.Cursor_Drag(x=False, y=False)),
             aspect=2.6,
             visible=False,
@@ -100,9 +100,14 @@ class Timeline:
         )
 
     @staticmethod
-    def _scales(last_frame: int) -> dict[str, viser.uplot.Scale]:
-        # The x range is the slider's, so a frame sits above its place on the slider.
-        return {"x": viser.uplot.Scale(time=False, auto=False, range=(0.0, float(max(last_frame, 1))))}
+    def _scales(last_frame: int, top_m: float) -> dict[str, viser.uplot.Scale]:
+        # The x range is the slider's, so a frame sits above its place on the slider. The y range
+        # is given too: uPlot's own ranging stops at the first NaN, and the jump series is NaN
+        # wherever there is no jump.
+        return {
+            "x": viser.uplot.Scale(time=False, auto=False, range=(0.0, float(max(last_frame, 1)))),
+            "y": viser.uplot.Scale(auto=False, range=(0.0, top_m)),
+        }
 
     # --- from the viewer's refresh thread
     def set_frames(self, newest: int | None, shown: int | None) -> None:
@@ -139,7 +144,12 @@ class Timeline:
             self._plot.series = self._series(aligned=self._aligned_shown)
         aligned_values = aligned if aligned is not None else np.zeros(count)
         marked = np.where(np.isin(frames, list(jump_frames)), raw, np.nan)
-        self._plot.scales = self._scales(self._max)
+        finite = raw[np.isfinite(raw)]
+        top = max(
+            float(finite.max()) if len(finite) else 0.0, float(np.nanmax(aligned_values)) if count else 0.0
+        )
+        # (the frames' own range where no input images came, and the slider has none)
+        self._plot.scales = self._scales(max(self._max, int(frames.max())), _nice_top(top))
         self._plot.data = (frames[keep].astype(np.float64), raw[keep], aligned_values[keep], marked[keep])
         if not self._plot.visible:
             self._plot.visible = True
@@ -167,3 +177,10 @@ class Timeline:
         action = self._actions.get(event.target.value)
         if action is not None:
             action()
+
+
+def _nice_top(value: float) -> float:
+    """A round upper bound for the error axis: 1, 2 or 5 × 10^n metres, at least 0.1 m."""
+    value = max(value, 0.1) * 1.05
+    base = 10.0 ** np.floor(np.log10(value))
+    return float(next(m * base for m in (1.0, 2.0, 5.0, 10.0) if m * base >= value))

@@ -6,8 +6,8 @@ every frame's JPEG for the timeline; the refresh thread draws the scene (20 Hz),
 and the follow camera (5 Hz), errors, hints and alignment (2 Hz) and the console. Viser's own
 threads serve the page and run the control handlers.
 
-Page, top to bottom: Scene (legend, follow, fit all, top view), Images, Timeline (error plot,
-frame slider, step buttons, hints), then the Status, Controls and Console tabs.
+Page, top to bottom: Scene (legend, follow, fit all, top view), Images, the status lines, then
+the tabs Timeline (errors, error plot, frame slider, step buttons, hints), Controls and Console.
 
 When trajectories restart: each one by itself when its stamps go back in time (the source
 restarted or looped, or the new source's stamps start earlier); both when the source changes
@@ -166,18 +166,17 @@ class Viewer:
                 jpeg_quality=JPEG_QUALITY,
             )
         self._images = ImagePanels({"input": input_image, "debug": debug_image}, self._frames)
-        with gui.add_folder("Timeline"):
+        self._status = StatusPanel(gui)
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Timeline", viser.Icon.TIMELINE):
+            self._metrics = MetricsPanel(gui)
             self._timeline = Timeline(
                 self._server,
                 on_pick=self._pick_frame,
                 on_step=self._step,
                 on_play=self._play,
-                on_pause=self._controls.pause,
+                on_pause=self._pause,
             )
-        tabs = gui.add_tab_group()
-        with tabs.add_tab("Status", viser.Icon.GAUGE):
-            self._status = StatusPanel(gui)
-            self._metrics = MetricsPanel(gui)
         with tabs.add_tab("Controls", viser.Icon.ADJUSTMENTS):
             self._page_controls = Controls(
                 self._server,
@@ -291,8 +290,7 @@ class Viewer:
         if newest is None:
             return
         if not self._source_paused:
-            self._controls.pause()
-            self._source_paused = True
+            self._pause()
         frame = int(np.clip(frame, 0, newest))
         with self._timeline_lock:
             self._viewing = frame
@@ -313,6 +311,10 @@ class Viewer:
         else:
             self._go_live()  # the next frame shows when it comes
             self._controls.step()
+
+    def _pause(self) -> None:
+        self._controls.pause()
+        self._source_paused = True  # at once: a ▶ right after this must step, not pause again
 
     def _play(self) -> None:
         self._controls.resume()
@@ -410,7 +412,7 @@ class Viewer:
             return "Waiting for the first frame."
         if self._viewing is None:
             state = "paused: ◀ ▶ step, ▶ at the end plays one more frame" if self._source_paused else "live"
-            return f"**Frame {newest}** ({state}) · drag the slider or press ◀ / ▶ (← / →) to look back"
+            return f"**Frame {newest}** ({state}) · drag the slider, or ◀ / ▶ (keys P / N), to look back"
         stamp = self._frames.stamp(self._viewing)
         pose, estimate = self._store.at(stamp) if stamp is not None else (None, None)
         if pose is not None and estimate is not None:
@@ -419,7 +421,7 @@ class Viewer:
             error = "no estimate for this frame"
         else:
             error = "no ground truth for this frame"
-        return f"**Viewing frame {self._viewing}** of {newest} (paused) · {error} · Play returns to live"
+        return f"**Viewing frame {self._viewing}** of {newest} · {error} · Play returns to live"
 
     def _keep_in_view(self) -> None:
         """Back off a following tab's camera when the recent trajectory would not fit in it."""
@@ -485,7 +487,7 @@ class Viewer:
             and student.state != "none"
             and hints.is_silent(playing, frames_since, silent_s)
         ):
-            lines.append(hints.silence_line(newest, last_frame, silent_s))
+            lines.append(hints.silence_line(newest, last_frame, silent_s, student.state == "running"))
         if playing and hints.is_slow_loop(rates.loop_hz, rates.source_hz):
             assert rates.loop_hz is not None and rates.source_hz is not None
             lines.append(hints.slow_loop_line(newest, rates.loop_hz, rates.source_hz))

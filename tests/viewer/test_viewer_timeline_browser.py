@@ -1,0 +1,198 @@
+"""The timeline, hints, console and demo with the real CLI in a child process, driven from chromium.
+
+One ``visual-odom run STUDENT --bag BAG --lockstep`` for the module: a HAL student that echoes
+the ground truth as its estimate, 30 m off from frame ``JUMP_AT`` on, and takes half a second
+for each of the first ten frames, so the page can pause it there. The tests run in order on that session:
+step, jump hint, timeline, console. Screenshots go to ``build/screenshots/``.
+"""
+
+from __future__ import annotations
+
+import base64
+import re
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from playwright.sync_api import expect
+
+from conftest import KITTI_FIXTURE
+from test_viewer_browser import PANEL_IMAGES, TIMEOUT_MS, Cli, free_port, image_sources
+from visual_odom.bagtools import kitti_to_bag
+from visual_odom.viewer._images import display_bgr
+
+BAG_FRAMES = 60
+JUMP_AT = 12
+SCREENSHOTS = KITTI_FIXTURE.parents[1] / "build" / "screenshots"
+STUDENT = f"""
+import time
+
+import Frequency
+import WebGUI
+
+last = -1
+while True:
+    image = WebGUI.getImage()
+    if image is not None and WebGUI.getFrameIndex() != last:
+        last = WebGUI.getFrameIndex()
+        x, y, z = WebGUI.getGT()
+        if last >= {JUMP_AT}:
+            x += 30.0  # the bug the hint should point at
+        print(f"frame {{last}}: estimate {{x:.3f}} {{y:.3f}} {{z:.3f}} residual 0.000123456789012345678901234567890")
+        WebGUI.showImage(image)
+        WebGUI.showEstimatedPoint([x, y, z])
+        time.sleep(0.5 if last < 10 else 0.1)  # slow at first: the page pauses it there
+    Frequency.tick()
+"""
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Cli, str]]:
+    work = tmp_path_factory.mktemp("timeline")
+    bag = kitti_to_bag(KITTI_FIXTURE, work / "bag", frames=BAG_FRAMES)
+    student = work / "jumpy.py"
+    student.write_text(STUDENT)
+    cli = Cli("run", student, "--bag", bag, "--lockstep", "--port", free_port())
+    try:
+        yield cli, cli.url()
+    finally:
+        code = cli.stop()
+        assert code in (0, 130, -15), "".join(cli.output)
+
+
+@pytest.fixture(scope="module")
+def page(browser, session: tuple[Cli, str]):  # type: ignore[no-untyped-def]
+    context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    page = context.new_page()
+    page.set_default_timeout(TIMEOUT_MS)
+    page.goto(session[1])
+    page.get_by_text("Visual odometry").wait_for()
+    yield page
+    context.close()
+
+
+def status_frame(page) -> int:  # type: ignore[no-untyped-def]
+    match = re.search(r"Frame (\d+) of \d+", page.locator("body").inner_text())
+    assert match is not None
+    return int(match.group(1))
+
+
+def frames_paired(page) -> int:  # type: ignore[no-untyped-def]
+    match = re.search(r"ATE RMSE .* · (\d+) frames", page.locator("body").inner_text())
+    return int(match.group(1)) if match else 0
+
+
+def click(page, name: str) -> None:  # type: ignore[no-untyped-def]
+    page.get_by_role("button", name=name, exact=True).click()
+
+
+def test_a_step_in_lockstep_advances_the_source_by_exactly_one_frame(page) -> None:  # type: ignore[no-untyped-def]
+    page.wait_for_function("() => /Frame [1-9] of 60/.test(document.body.innerText)")
+    click(page, "Pause")
+    expect(page.get_by_text(re.compile(r"· paused \("))).to_be_visible()
+    shown = status_frame(page)
+    page.wait_for_function(f"() => /· {shown} frames/.test(document.body.innerText)")  # its estimate came
+    assert status_frame(page) == shown
+    for step in (1, 2):
+        click(page, "▶")
+        page.wait_for_function(f"() => /Frame {shown + step} of 60/.test(document.body.innerText)")
+        page.wait_for_function(f"() => /· {shown + step} frames/.test(document.body.innerText)")
+        # The estimate is in, so lockstep would let the next frame go: being paused, it must not.
+        page.wait_for_timeout(1000)
+        assert status_frame(page) == shown + step
+        assert frames_paired(page) == shown + step
+
+
+def test_a_jump_of_the_estimate_is_named_with_its_frame(page) -> None:  # type: ignore[no-untyped-def]
+    click(page, "Play")
+    expect(page.get_by_text(f"Frame {JUMP_AT}: the estimate jumped 30.0 m")).to_be_visible()
+    page.screenshot(path=str(SCREENSHOTS / "jump_hint.png"))
+
+
+def _shown_input(page) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The Input panel's image as the page shows it (gray)."""
+    url = page.evaluate(
+        """(css) => { const img = document.querySelectorAll(css)[0];
+                      const canvas = document.createElement('canvas');
+                      canvas.width = img.naturalWidth; canvas.height = img.naturalHeight;
+                      canvas.getContext('2d').drawImage(img, 0, 0);
+                      return canvas.toDataURL('image/png'); }""",
+        PANEL_IMAGES,
+    )
+    data = np.frombuffer(base64.b64decode(url.split(",", 1)[1]), np.uint8)
+    return cv2.cvtColor(cv2.imdecode(data, cv2.IMREAD_COLOR), cv2.COLOR_BGR2GRAY)
+
+
+def test_the_timeline_shows_frame_k_as_the_bag_has_it(page) -> None:  # type: ignore[no-untyped-def]
+    page.wait_for_function(f"() => /Frame {BAG_FRAMES} of 60/.test(document.body.innerText)", timeout=60_000)
+    k = 7
+    before = image_sources(page)
+    box = page.locator("xpath=//*[normalize-space(text())='Frame']/following::input[not(@type='hidden')][1]")
+    box.fill(str(k))
+    box.press("Enter")
+    expect(
+        page.get_by_text(f"Viewing frame {k} of {BAG_FRAMES - 1} · position error 0.000 m")
+    ).to_be_visible()
+    page.wait_for_function(
+        "([css, before]) => { const now = document.querySelectorAll(css)[0]; return now && now.src !== before; }",
+        arg=[PANEL_IMAGES, before[0]],
+    )
+    expect(page.locator('[data-legend="frame_marker"]')).to_be_visible()
+    shown = _shown_input(page).astype(np.float32)
+    differences = []
+    for j in range(BAG_FRAMES):
+        frame = cv2.imread(str(KITTI_FIXTURE / "image_0" / f"{j:06d}.png"), cv2.IMREAD_GRAYSCALE)
+        small = display_bgr(frame)
+        assert small.shape == shown.shape
+        differences.append(float(np.mean(np.abs(small.astype(np.float32) - shown))))
+    assert int(np.argmin(differences)) == k
+    assert differences[k] < 3.0  # JPEG's loss, nothing more
+    page.screenshot(path=str(SCREENSHOTS / "timeline.png"))
+
+
+def test_the_console_reads_with_time_frame_and_run_rules(page) -> None:  # type: ignore[no-untyped-def]
+    page.get_by_role("tab", name="Console").click()
+    console = page.locator(".visual-odom-console")
+    expect(console).to_contain_text("── ")
+    expect(console).to_contain_text("run 1 · bag bag")
+    expect(console).to_contain_text(re.compile(r"\d\d:\d\d:\d\d +f\d+ frame 20: estimate"))
+    # a long number stays whole: the box scrolls sideways instead of breaking it
+    token = page.get_by_text("0.000123456789012345678901234567890").first
+    assert token.evaluate("e => getComputedStyle(e).wordBreak") == "normal"
+    console.scroll_into_view_if_needed()
+    page.screenshot(path=str(SCREENSHOTS / "console.png"))
+    click(page, "Clear console")
+    expect(console).to_contain_text("no output from the student code yet")
+
+
+def test_make_demo_loops_so_the_page_is_alive_after_30_s(browser, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    cli = Cli("demo", "--port", free_port(), cwd=tmp_path)
+    try:
+        url = cli.url(timeout=120)
+        started = time.monotonic()
+        context = browser.new_context(viewport={"width": 1400, "height": 1000})
+        page = context.new_page()
+        page.set_default_timeout(TIMEOUT_MS)
+        page.goto(url)
+        page.wait_for_function("() => /looping, pass 3/.test(document.body.innerText)", timeout=120_000)
+        remaining = 30.0 - (time.monotonic() - started)
+        if remaining > 0:
+            page.wait_for_timeout(remaining * 1000)  # the requirement itself: 30 s after the URL
+        first = status_frame(page)
+        page.wait_for_function(
+            f"""() => {{ const m = document.body.innerText.match(/Frame (\\d+) of 100/);
+                        return m && Number(m[1]) !== {first}; }}"""
+        )
+        before = image_sources(page)
+        page.wait_for_function(
+            "([css, before]) => { const now = document.querySelectorAll(css)[0]; return now && now.src !== before; }",
+            arg=[PANEL_IMAGES, before[0]],
+        )
+        page.screenshot(path=str(SCREENSHOTS / "demo_after_30s.png"))
+        context.close()
+    finally:
+        code = cli.stop()
+    assert code in (0, 130, -15), "".join(cli.output)
