@@ -1,15 +1,28 @@
-"""What the web viewer costs: lockstep throughput with the viewer and a connected browser, over ``--no-gui``.
+"""What the web viewer costs: lockstep throughput and the runtime's CPU time per frame, with the
+viewer and a connected browser, over ``--no-gui``.
 
-Runs ``visual-odom run STUDENT --bag BAG --lockstep`` on the fixture bag (100 frames),
+Runs ``visual-odom run STUDENT --bag BAG --lockstep --loop`` on the fixture bag (100 frames),
 alternately with ``--no-gui`` and with the viewer plus one headless chromium showing the page,
-``--repeats`` times each. STUDENT is the bundled template.py plus one line that logs
-when it takes each new frame, so throughput (frames per second over one pass of the bag) is
-measured where the student sees it, with no extra node on the bus. With the viewer, the
-measured pass is started from the page (Restart) once the browser shows frames and the first
-pass is over, so the whole pass is watched. Prints each figure and the ratio of the medians;
-exits 1 when the ratio is under 0.9.
+``--repeats`` times each, for two students:
 
-    .venv/bin/python bench/viewer.py [--repeats 3]
+- ``template``: the bundled template.py, whose 50 Hz ``Frequency.tick()`` loop sets the pace of
+  both runs (so the ratio says little about the viewer);
+- ``reference``: the bundled reference solution without its ``Frequency.tick()``, so it answers
+  each frame as fast as its odometry allows and any delay the viewer adds shows in full.
+
+Each student logs when it takes a new frame, so throughput (frames per second over one pass)
+is measured where the student sees it, with no extra node on the bus. The measured pass is the
+second one (``--no-gui``) or one started from the page (Restart) once the browser shows frames
+(viewer), so start-up is left out and the whole pass is watched. Over that pass the runtime
+process's own CPU time (user + system, from /proc; its student is a separate process) is divided
+by the frames: what the viewer, its timeline's frame store and hints included, costs the
+runtime. A software-rendered chromium on a shared 2-core machine competes for the same cores,
+so throughput also shows the browser's cost, CPU per frame does not.
+
+Prints each figure, then per student the ratio of the median throughputs and the median CPU per
+frame with and without the viewer; exits 1 when the reference's throughput ratio is under 0.9.
+
+    .venv/bin/python bench/viewer.py [--repeats 3] [--students template,reference]
 """
 
 from __future__ import annotations
@@ -26,6 +39,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
@@ -35,12 +49,24 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 from visual_odom.bagtools import kitti_to_bag  # noqa: E402
 from visual_odom.bundled import EXERCISES  # noqa: E402
 
-TEMPLATE = EXERCISES / "template.py"
+STUDENTS = {
+    # name: (file, the line after which the log line goes, the tick line to drop or None)
+    "template": (EXERCISES / "template.py", "        last_frame = WebGUI.getFrameIndex()\n", None),
+    "reference": (
+        EXERCISES / "reference.py",
+        "        last = WebGUI.getFrameIndex()\n",
+        "    Frequency.tick()\n",
+    ),
+}
 FIXTURE = REPO / "fixtures" / "kitti00_100f"
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
-    "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
 ]
 WARM_UP_FRAMES = 5
 """Frames at the start of a pass left out of its rate (process start-up, first matches)."""
@@ -52,25 +78,35 @@ LOG_LINE = """
 """
 
 
-def bench_student(work: Path, paced: bool = True) -> tuple[Path, Path]:
-    """The template, logging ``stamp monotonic`` for each frame it takes; (file, its log).
-
-    ``paced=False`` drops the template's ``Frequency.tick()`` (its 50 Hz loop), so the student
-    answers as fast as the bus lets it and any latency the viewer adds shows in full."""
-    log = work / "frames.log"
-    source = TEMPLATE.read_text()
-    if not paced:
-        if "    Frequency.tick()\n" not in source:
-            raise RuntimeError(f"{TEMPLATE} changed: cannot find its Frequency.tick() to drop")
-        source = source.replace("    Frequency.tick()\n", "")
-    anchor = "        last_frame = WebGUI.getFrameIndex()\n"
+def bench_student(work: Path, name: str) -> tuple[Path, Path]:
+    """The student ``name``, logging ``stamp monotonic`` for each frame it takes; (file, its log)."""
+    path, anchor, tick = STUDENTS[name]
+    log = work / f"{name}_frames.log"
+    source = path.read_text()
+    if tick is not None:
+        if tick not in source:
+            raise RuntimeError(f"{path} changed: cannot find its {tick.strip()!r} to drop")
+        source = source.replace(tick, "")
     if anchor not in source:
-        raise RuntimeError(f"{TEMPLATE} changed: cannot find {anchor.strip()!r} to add the log line")
+        raise RuntimeError(f"{path} changed: cannot find {anchor.strip()!r} to add the log line")
     source = source.replace(anchor, anchor + LOG_LINE.lstrip("\n"))
-    source = source.replace("import WebGUI\n", f"import WebGUI\n_bench_log = open({str(log)!r}, 'a', buffering=1)\n", 1)
-    student = work / "bench_student.py"
+    source = source.replace(
+        "import WebGUI\n", f"import WebGUI\n_bench_log = open({str(log)!r}, 'a', buffering=1)\n", 1
+    )
+    student = work / f"bench_{name}.py"
     student.write_text(source)
     return student, log
+
+
+def cpu_s(pid: int) -> float:
+    """User + system CPU time of process ``pid`` itself (not its children), seconds."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class Pass(NamedTuple):
+    rate_hz: float
+    cpu_ms_per_frame: float
 
 
 def last_pass(log: Path) -> list[float]:
@@ -91,7 +127,10 @@ def rate_hz(arrivals: list[float]) -> float:
 def cli(*args: object) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=os.environ.copy(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=os.environ.copy(),
     )
 
 
@@ -113,16 +152,43 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def run_without_gui(bag: Path, student: Path, log: Path, frames: int) -> float:
-    log.unlink(missing_ok=True)
-    process = cli("run", student, "--bag", bag, "--lockstep", "--no-gui")
-    drain(process)
-    if process.wait(timeout=600) != 0:
-        raise RuntimeError("visual-odom run --no-gui failed")
+def passes_done(log: Path) -> int:
+    """Passes begun in the student's log (the stamps going back start one)."""
+    rows = [line.split() for line in log.read_text().splitlines() if line.strip()] if log.exists() else []
+    stamps = [int(r[0]) for r in rows]
+    return (1 if stamps else 0) + sum(stamps[i] < stamps[i - 1] for i in range(1, len(stamps)))
+
+
+def measure_pass(process: subprocess.Popen[str], log: Path, frames: int, begun: int) -> Pass:
+    """Rate and runtime CPU per frame over the pass after the ``begun``-th: CPU read when its
+    first frame is in the log and again at its last frame."""
+    wait_for_log(log, lambda rows: passes_done(log) > begun)
+    cpu_start, first_rows = cpu_s(process.pid), len(log.read_text().splitlines())
+    wait_for_log(log, lambda rows: passes_done(log) > begun and len(last_pass(log)) >= frames)
+    cpu_end, last_rows = cpu_s(process.pid), len(log.read_text().splitlines())
     taken = last_pass(log)
     if len(taken) != frames:
-        raise RuntimeError(f"--no-gui: the student took {len(taken)} of {frames} frames")
-    return rate_hz(taken)
+        raise RuntimeError(f"the student took {len(taken)} of {frames} frames in the measured pass")
+    return Pass(rate_hz(taken), 1000.0 * (cpu_end - cpu_start) / max(last_rows - first_rows, 1))
+
+
+def stop(process: subprocess.Popen[str]) -> None:
+    process.terminate()
+    try:
+        process.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
+def run_without_gui(bag: Path, student: Path, log: Path, frames: int) -> Pass:
+    log.unlink(missing_ok=True)
+    process = cli("run", student, "--bag", bag, "--lockstep", "--loop", "--no-gui")
+    drain(process)
+    try:
+        return measure_pass(process, log, frames, begun=1)  # the second pass
+    finally:
+        stop(process)
 
 
 def wait_for_log(log: Path, done, timeout: float = 300.0) -> None:  # type: ignore[no-untyped-def]
@@ -137,69 +203,87 @@ def wait_for_log(log: Path, done, timeout: float = 300.0) -> None:  # type: igno
         time.sleep(0.05)
 
 
-def run_with_gui(bag: Path, student: Path, log: Path, frames: int, browser) -> float:  # type: ignore[no-untyped-def]
+def run_with_gui(bag: Path, student: Path, log: Path, frames: int, browser) -> Pass:  # type: ignore[no-untyped-def]
     log.unlink(missing_ok=True)
-    process = cli("run", student, "--bag", bag, "--lockstep", "--port", free_port())
+    process = cli("run", student, "--bag", bag, "--lockstep", "--loop", "--port", free_port())
     lines = drain(process)
     try:
         url = None
         deadline = time.monotonic() + 60
         while url is None:
-            match = re.search(r"visual-odom viewer: (http://\S+)", lines.get(timeout=max(deadline - time.monotonic(), 0.1)))
+            match = re.search(
+                r"visual-odom viewer: (http://\S+)", lines.get(timeout=max(deadline - time.monotonic(), 0.1))
+            )
             url = match.group(1) if match else None
         page = browser.new_page(viewport={"width": 1400, "height": 900})
         page.set_default_timeout(120_000)
         page.goto(url)
         page.wait_for_function("() => document.querySelectorAll('img[src^=\"blob:\"]').length >= 2")
-        wait_for_log(log, lambda rows: len(rows) >= frames)  # the first pass, before the page watched
+        begun = passes_done(log)
         page.get_by_role("tab", name="Controls").click()
         page.get_by_role("button", name="Restart", exact=True).click()  # the watched pass
         page.get_by_role("tab", name="Timeline").click()
-        wait_for_log(log, lambda rows: len(rows) > frames and len(last_pass(log)) >= frames)
+        measured = measure_pass(process, log, frames, begun=begun)
         page.close()
-        taken = last_pass(log)
-        if len(taken) != frames:
-            raise RuntimeError(f"viewer: the student took {len(taken)} of {frames} frames in the watched pass")
-        return rate_hz(taken)
+        return measured
     finally:
-        process.terminate()
-        try:
-            process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        stop(process)
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument(
-        "--unpaced", action="store_true",
-        help="drop the template's 50 Hz Frequency.tick(): a student as fast as the bus (more sensitive)",
+        "--students", default="template,reference", help="comma-separated: template, reference"
     )
     args = parser.parse_args()
+    names = [n for n in args.students.split(",") if n]
+    if unknown := [n for n in names if n not in STUDENTS]:
+        print(
+            f"bench/viewer.py: unknown student {unknown[0]!r}; choose from {', '.join(STUDENTS)}",
+            file=sys.stderr,
+        )
+        return 1
     if not os.access(CHROMIUM, os.X_OK):
         print(f"bench/viewer.py needs {CHROMIUM} (apt-get install chromium)", file=sys.stderr)
         return 1
     from playwright.sync_api import sync_playwright
 
     frames = 100
-    without, with_gui = [], []
+    verdict_ok = True
     with tempfile.TemporaryDirectory() as work, sync_playwright() as playwright:
         bag = kitti_to_bag(FIXTURE, Path(work) / "bag", frames=frames)
-        student, log = bench_student(Path(work), paced=not args.unpaced)
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        for k in range(args.repeats):
-            without.append(run_without_gui(bag, student, log, frames))
-            with_gui.append(run_with_gui(bag, student, log, frames, browser))
-            print(f"pass {k + 1}: --no-gui {without[-1]:.1f} frames/s, viewer + browser {with_gui[-1]:.1f} frames/s",
-                  flush=True)
+        for name in names:
+            student, log = bench_student(Path(work), name)
+            without: list[Pass] = []
+            with_gui: list[Pass] = []
+            for k in range(args.repeats):
+                without.append(run_without_gui(bag, student, log, frames))
+                with_gui.append(run_with_gui(bag, student, log, frames, browser))
+                print(
+                    f"{name} pass {k + 1}: --no-gui {without[-1].rate_hz:.1f} frames/s "
+                    f"{without[-1].cpu_ms_per_frame:.2f} ms CPU/frame; viewer + browser "
+                    f"{with_gui[-1].rate_hz:.1f} frames/s {with_gui[-1].cpu_ms_per_frame:.2f} ms CPU/frame",
+                    flush=True,
+                )
+            rate_with = statistics.median(p.rate_hz for p in with_gui)
+            rate_without = statistics.median(p.rate_hz for p in without)
+            cpu_with = statistics.median(p.cpu_ms_per_frame for p in with_gui)
+            cpu_without = statistics.median(p.cpu_ms_per_frame for p in without)
+            ratio = rate_with / rate_without
+            if name == "reference" and ratio < THRESHOLD:
+                verdict_ok = False
+            print(
+                f"{name}: lockstep throughput with viewer / without: {ratio:.3f} (medians {rate_with:.1f} / "
+                f"{rate_without:.1f} frames/s); runtime CPU per frame {cpu_with:.2f} / {cpu_without:.2f} ms "
+                f"(+{100.0 * (cpu_with / cpu_without - 1.0):.0f} % with the viewer)",
+                flush=True,
+            )
         browser.close()
-    ratio = statistics.median(with_gui) / statistics.median(without)
-    verdict = "ok" if ratio >= THRESHOLD else f"UNDER {THRESHOLD}"
-    print(f"lockstep throughput with viewer / without: {ratio:.3f} ({verdict}; medians "
-          f"{statistics.median(with_gui):.1f} / {statistics.median(without):.1f} frames/s)")
-    return 0 if ratio >= THRESHOLD else 1
+    return 0 if verdict_ok else 1
 
 
 if __name__ == "__main__":

@@ -1,9 +1,10 @@
 """The timeline, hints, console and demo with the real CLI in a child process, driven from chromium.
 
 One ``visual-odom run STUDENT --bag BAG --lockstep`` for the module: a HAL student that echoes
-the ground truth as its estimate, 30 m off from frame ``JUMP_AT`` on, and takes half a second
-for each of the first ten frames, so the page can pause it there. The tests run in order on that session:
-step, jump hint, timeline, console. Screenshots go to ``build/screenshots/``.
+the ground truth as its estimate, 30 m off from frame ``JUMP_AT`` on; it holds its first estimate
+until the test says go (a file), so in lockstep the run waits at frame 1 for the page to pause
+it. The tests run in order on that session: step, jump hint, timeline, console. The demo runs
+on its own. Screenshots go to ``build/screenshots/``.
 """
 
 from __future__ import annotations
@@ -13,21 +14,27 @@ import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 import pytest
 from playwright.sync_api import expect
+from test_viewer_browser import PANEL_IMAGES, TIMEOUT_MS, Cli, free_port, image_sources
 
 from conftest import KITTI_FIXTURE
-from test_viewer_browser import PANEL_IMAGES, TIMEOUT_MS, Cli, free_port, image_sources
 from visual_odom.bagtools import kitti_to_bag
 from visual_odom.viewer._images import display_bgr
 
 BAG_FRAMES = 60
 JUMP_AT = 12
+LONG_NUMBER = "0.000123456789012345678901234567890"
+NEW_INPUT_IMAGE = (
+    "([css, before]) => { const now = document.querySelectorAll(css)[0]; return now && now.src !== before; }"
+)
 SCREENSHOTS = KITTI_FIXTURE.parents[1] / "build" / "screenshots"
-STUDENT = f"""
+STUDENT = """
+import os
 import time
 
 import Frequency
@@ -39,36 +46,46 @@ while True:
     if image is not None and WebGUI.getFrameIndex() != last:
         last = WebGUI.getFrameIndex()
         x, y, z = WebGUI.getGT()
-        if last >= {JUMP_AT}:
+        while not os.path.exists({go!r}):
+            time.sleep(0.05)
+        if last >= {jump_at}:
             x += 30.0  # the bug the hint should point at
-        print(f"frame {{last}}: estimate {{x:.3f}} {{y:.3f}} {{z:.3f}} residual 0.000123456789012345678901234567890")
+        print(f"frame {{last}}: estimate {{x:.3f}} {{y:.3f}} {{z:.3f}} residual {long_number}")
         WebGUI.showImage(image)
         WebGUI.showEstimatedPoint([x, y, z])
-        time.sleep(0.5 if last < 10 else 0.1)  # slow at first: the page pauses it there
+        time.sleep(0.05)
     Frequency.tick()
 """
 
 
+class Session(NamedTuple):
+    cli: Cli
+    url: str
+    go: Path
+    """The student estimates once this file exists."""
+
+
 @pytest.fixture(scope="module")
-def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Cli, str]]:
+def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Session]:
     work = tmp_path_factory.mktemp("timeline")
     bag = kitti_to_bag(KITTI_FIXTURE, work / "bag", frames=BAG_FRAMES)
-    student = work / "jumpy.py"
-    student.write_text(STUDENT)
+    student, go = work / "jumpy.py", work / "go"
+    student.write_text(STUDENT.format(go=str(go), jump_at=JUMP_AT, long_number=LONG_NUMBER))
     cli = Cli("run", student, "--bag", bag, "--lockstep", "--port", free_port())
     try:
-        yield cli, cli.url()
+        yield Session(cli, cli.url(), go)
     finally:
         code = cli.stop()
         assert code in (0, 130, -15), "".join(cli.output)
+        assert not any("viewer refresh failed" in line for line in cli.output), "".join(cli.output)
 
 
 @pytest.fixture(scope="module")
-def page(browser, session: tuple[Cli, str]):  # type: ignore[no-untyped-def]
+def page(browser, session: Session):  # type: ignore[no-untyped-def]
     context = browser.new_context(viewport={"width": 1400, "height": 1000})
     page = context.new_page()
     page.set_default_timeout(TIMEOUT_MS)
-    page.goto(session[1])
+    page.goto(session.url)
     page.get_by_text("Visual odometry").wait_for()
     yield page
     context.close()
@@ -89,17 +106,21 @@ def click(page, name: str) -> None:  # type: ignore[no-untyped-def]
     page.get_by_role("button", name=name, exact=True).click()
 
 
-def test_a_step_in_lockstep_advances_the_source_by_exactly_one_frame(page) -> None:  # type: ignore[no-untyped-def]
-    page.wait_for_function("() => /Frame [1-9] of 60/.test(document.body.innerText)")
+def test_a_step_in_lockstep_advances_the_source_by_exactly_one_frame(  # type: ignore[no-untyped-def]
+    page, session: Session
+) -> None:
+    expect(page.get_by_text("Frame 1 of 60")).to_be_visible()  # held: no estimate for frame 0 yet
     click(page, "Pause")
     expect(page.get_by_text(re.compile(r"· paused \("))).to_be_visible()
-    shown = status_frame(page)
-    page.wait_for_function(f"() => /· {shown} frames/.test(document.body.innerText)")  # its estimate came
+    session.go.touch()
+    shown = 1
+    expect(page.get_by_text(re.compile(r"ATE RMSE .* · 1 frames"))).to_be_visible()  # frame 0's estimate came
+    page.wait_for_timeout(1000)  # lockstep would send frame 1 now: paused, it must not
     assert status_frame(page) == shown
     for step in (1, 2):
         click(page, "▶")
-        page.wait_for_function(f"() => /Frame {shown + step} of 60/.test(document.body.innerText)")
-        page.wait_for_function(f"() => /· {shown + step} frames/.test(document.body.innerText)")
+        expect(page.get_by_text(f"Frame {shown + step} of 60")).to_be_visible()
+        expect(page.get_by_text(re.compile(rf"ATE RMSE .* · {shown + step} frames"))).to_be_visible()
         # The estimate is in, so lockstep would let the next frame go: being paused, it must not.
         page.wait_for_timeout(1000)
         assert status_frame(page) == shown + step
@@ -137,7 +158,7 @@ def test_the_timeline_shows_frame_k_as_the_bag_has_it(page) -> None:  # type: ig
         page.get_by_text(f"Viewing frame {k} of {BAG_FRAMES - 1} · position error 0.000 m")
     ).to_be_visible()
     page.wait_for_function(
-        "([css, before]) => { const now = document.querySelectorAll(css)[0]; return now && now.src !== before; }",
+        NEW_INPUT_IMAGE,
         arg=[PANEL_IMAGES, before[0]],
     )
     expect(page.locator('[data-legend="frame_marker"]')).to_be_visible()
@@ -160,7 +181,7 @@ def test_the_console_reads_with_time_frame_and_run_rules(page) -> None:  # type:
     expect(console).to_contain_text("run 1 · bag bag")
     expect(console).to_contain_text(re.compile(r"\d\d:\d\d:\d\d +f\d+ frame 20: estimate"))
     # a long number stays whole: the box scrolls sideways instead of breaking it
-    token = page.get_by_text("0.000123456789012345678901234567890").first
+    token = page.get_by_text(LONG_NUMBER).first
     assert token.evaluate("e => getComputedStyle(e).wordBreak") == "normal"
     console.scroll_into_view_if_needed()
     page.screenshot(path=str(SCREENSHOTS / "console.png"))
@@ -188,7 +209,7 @@ def test_make_demo_loops_so_the_page_is_alive_after_30_s(browser, tmp_path: Path
         )
         before = image_sources(page)
         page.wait_for_function(
-            "([css, before]) => { const now = document.querySelectorAll(css)[0]; return now && now.src !== before; }",
+            NEW_INPUT_IMAGE,
             arg=[PANEL_IMAGES, before[0]],
         )
         page.screenshot(path=str(SCREENSHOTS / "demo_after_30s.png"))
@@ -196,3 +217,4 @@ def test_make_demo_loops_so_the_page_is_alive_after_30_s(browser, tmp_path: Path
     finally:
         code = cli.stop()
     assert code in (0, 130, -15), "".join(cli.output)
+    assert not any("viewer refresh failed" in line for line in cli.output), "".join(cli.output)

@@ -13,6 +13,16 @@ import viser.transforms as vtf
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
 from visual_odom.trajectory.metrics import ate_sim3_rmse_m
 from visual_odom.viewer._controls import UploadFolder, sanitized_filename, upload_problem
+from visual_odom.viewer._frames import FrameStore
+from visual_odom.viewer._hints import (
+    is_silent,
+    is_slow_loop,
+    jump_line,
+    jumps,
+    silence_line,
+    skipped_line,
+    slow_loop_line,
+)
 from visual_odom.viewer._panels import (
     ConsolePanel,
     Rates,
@@ -24,8 +34,6 @@ from visual_odom.viewer._panels import (
 )
 from visual_odom.viewer._scene import CHUNK_SEGMENTS, Polyline, TrajectoryScene
 from visual_odom.viewer._trajectories import TrajectoryStore
-from visual_odom.viewer._frames import FrameStore
-from visual_odom.viewer._hints import jump_line, jumps
 from visual_odom.viewer._views import MIN_RADIUS_M, TOP_DIRECTION, fit_camera, fit_distance, in_view
 from visual_odom.viewer._world import (
     camera_wxyz_in_display,
@@ -264,6 +272,21 @@ def test_a_jump_of_the_estimate_is_found_at_its_frame() -> None:
     assert "Frame 125: the estimate jumped 30.0 m" in jump_line(found[0])
     assert jumps(frames, np.zeros((40, 3))) == []  # a template that estimates the origin never jumps
     assert jumps(frames[:4], positions[:4]) == []
+
+
+def test_hints_say_what_to_look_at_in_one_line_with_the_frame() -> None:
+    assert silence_line(40, 31, 4.2, running=True) == (
+        "Frame 40: no estimate since frame 31 (4 s): "
+        "does the loop call showEstimatedPoint for each new frame?"
+    )
+    assert "has stopped" in silence_line(40, None, 9.0, running=False) and "no estimate yet" in silence_line(
+        40, None, 9.0, running=False
+    )
+    assert is_silent(True, 5, 3.5) and not is_silent(False, 5, 30.0) and not is_silent(True, 1, 30.0)
+    assert is_slow_loop(3.0, 10.0) and not is_slow_loop(49.0, 10.0) and not is_slow_loop(None, 10.0)
+    assert "Lockstep" in slow_loop_line(7, 3.0, 10.0) and "Frame 7" in skipped_line(7, 12)
+    for line in (silence_line(1, 0, 3, True), slow_loop_line(1, 2, 10), skipped_line(1, 3)):
+        assert "\n" not in line
 
 
 def test_the_frame_store_numbers_frames_keeps_jpegs_bounded_and_restarts_with_the_stamps() -> None:

@@ -57,14 +57,16 @@ def jump_line(jump: Jump) -> str:
     )
 
 
-def silence_line(newest_frame: int, last_estimate_frame: int | None, silent_s: float) -> str:
+def silence_line(newest_frame: int, last_estimate_frame: int | None, silent_s: float, running: bool) -> str:
     since = (
         "no estimate yet" if last_estimate_frame is None else f"no estimate since frame {last_estimate_frame}"
     )
-    return (
-        f"Frame {newest_frame}: {since} ({silent_s:.0f} s): is the student code running, "
-        "and does it call showEstimatedPoint for every frame?"
+    why = (
+        "does the loop call showEstimatedPoint for each new frame?"
+        if running
+        else "the student code has stopped (see the Console)."
     )
+    return f"Frame {newest_frame}: {since} ({silent_s:.0f} s): {why}"
 
 
 def slow_loop_line(newest_frame: int, loop_hz: float, source_hz: float) -> str:
