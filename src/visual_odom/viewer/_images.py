@@ -57,7 +57,11 @@ def display_bgr(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
     """A BGR frame scaled down to at most ``width`` pixels wide."""
     height, current = bgr.shape[:2]
     if current > width:
-        bgr = cv2.resize(bgr, (width, max(1, round(height * width / current))), interpolation=cv2.INTER_AREA)
+        # Linear, not area: every frame is scaled (for the timeline's store), and INTER_AREA took
+        # 7.5 ms for a KITTI frame here against 0.6 ms; at half size the difference does not show.
+        bgr = cv2.resize(
+            bgr, (width, max(1, round(height * width / current))), interpolation=cv2.INTER_LINEAR
+        )
     return np.ascontiguousarray(bgr)
 
 
