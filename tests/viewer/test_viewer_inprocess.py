@@ -295,6 +295,28 @@ def test_the_loop_rate_and_console_reach_the_page_state(bus: Bus, under_test: Vi
     wait_for(lambda: "hello from the student" in viewer.page_state().console_html, what="the console line")
 
 
+def test_rates_come_from_a_sliding_window_and_read_none_while_paused_or_ended(
+    bus: Bus, under_test: ViewerUnderTest
+) -> None:
+    viewer = under_test.viewer
+    image = np.zeros((20, 40, 3), dtype=np.uint8)
+    for k in range(12):
+        bus.publish_image(T0 + 500 * SEC + k * SEC // 10, image)
+        bus.publish_estimate(T0 + 500 * SEC + k * SEC // 10, (0.0, 0.0, float(k)))
+    wait_for(lambda: viewer.page_state().rates.source_hz is not None, what="a source rate")
+    wait_for(lambda: viewer.page_state().rates.estimate_hz is not None, what="an estimate rate")
+    for change in ({"paused": True}, {"finished": True}):
+        with under_test.controls.lock:
+            playing = under_test.controls.source
+            under_test.controls.source = playing._replace(**change)
+        try:
+            rates = viewer.page_state().rates
+            assert rates.source_hz is None and rates.estimate_hz is None
+        finally:
+            with under_test.controls.lock:
+                under_test.controls.source = playing
+
+
 def test_a_taken_port_moves_to_the_next_free_one(shared_viewer: ViewerUnderTest) -> None:
     import socket
 
@@ -358,6 +380,13 @@ def test_bad_uploads_are_refused_in_the_page(page, under_test: ViewerUnderTest, 
             page.get_by_role("button", name="Upload video").click()
         chooser.value.set_files(str(path))
         expect(page.get_by_text(message)).to_be_visible(timeout=10_000)
+        # one message per upload: viser's own "uploaded successfully" toast does not show beside it
+        shown_toasts = page.evaluate(
+            """() => Array.from(document.querySelectorAll('.mantine-Notification-root'))
+                .filter(e => e.textContent.includes('uploaded successfully') && e.offsetParent !== null)
+                       .length"""
+        )
+        assert shown_toasts == 0
     assert under_test.controls.source_status().name == "bag kitti00"  # the old source plays on
     assert under_test.viewer.page_state().uploads_kept == []  # refused files are gone
 

@@ -39,11 +39,12 @@ _ENCODINGS: dict[str, tuple[int, type, int | None]] = {
 SUPPORTED_ENCODINGS = tuple(_ENCODINGS)
 
 
-def image_to_bgr(msg: Any) -> np.ndarray:
+def image_to_bgr(msg: Any, *, writable: bool = True) -> np.ndarray:
     """Decode a rosbags ``sensor_msgs/msg/Image`` into a new H×W×3 uint8 BGR array.
 
     Accepts any row ``step`` (padding is dropped) and either byte order for 16-bit images,
-    which are scaled to 8 bit for display and tracking.
+    which are scaled to 8 bit for display and tracking. ``writable=False``: a bgr8 image may come
+    back as a read-only view of the message's bytes (no copy), for readers that only look.
     """
     encoding = msg.encoding
     if encoding not in _ENCODINGS:
@@ -71,14 +72,14 @@ def image_to_bgr(msg: Any) -> np.ndarray:
         pixels = (pixels >> 8).astype(np.uint8)
     pixels = pixels.reshape(height, width, channels) if channels > 1 else pixels.reshape(height, width)
     if conversion is None:
-        return pixels if pixels.flags.writeable and pixels.base is None else pixels.copy()
+        return pixels if not writable or (pixels.flags.writeable and pixels.base is None) else pixels.copy()
     return cv2.cvtColor(pixels, conversion)
 
 
-def decode_image(raw: bytes) -> tuple[int, np.ndarray]:
-    """Raw CDR ``sensor_msgs/msg/Image`` -> (stamp in ns, BGR array)."""
+def decode_image(raw: bytes, *, writable: bool = True) -> tuple[int, np.ndarray]:
+    """Raw CDR ``sensor_msgs/msg/Image`` -> (stamp in ns, BGR array); see ``image_to_bgr``."""
     msg: Any = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)
-    return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), image_to_bgr(msg)
+    return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), image_to_bgr(msg, writable=writable)
 
 
 def header(stamp_ns: int, frame_id: str) -> Any:

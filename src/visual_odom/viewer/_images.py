@@ -208,7 +208,7 @@ class ImagePanels:
     def _take(self, name: PanelName, panel: _Panel, raw: bytes) -> bool:
         """Decode and keep one message's frame; False if it is not an image we can show."""
         try:
-            stamp_ns, bgr = decode_image(raw)
+            stamp_ns, bgr = decode_image(raw, writable=False)  # only read: no 1.4 MB copy
         except Exception as err:  # a bad message must not end the panel: show why instead
             if str(err) != panel.error:
                 panel.error = str(err)

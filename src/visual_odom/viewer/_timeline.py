@@ -44,7 +44,7 @@ class Timeline:
         self._on_pick = on_pick
         empty = np.zeros(0)
         self._plot = gui.add_uplot(
-            (empty, empty, empty, empty),
+            (empty, empty, empty, empty, empty),
             self._series(aligned=False),
             title="Position error per frame",
             scales=self._scales(1, 1.0),
@@ -54,7 +54,7 @@ class Timeline:
             visible=False,
         )
         self._aligned_shown = False
-        self._plotted: tuple[int, int, bool] | None = None
+        self._plotted: tuple[int, int, bool, int | None] | None = None
         self._slider = gui.add_slider(
             "Frame",
             min=0,
@@ -97,6 +97,14 @@ class Timeline:
                 width=0,
                 points=viser.uplot.Series_Points(show=True, size=9, fill="#f0b400", stroke="#7a5a00"),
             ),
+            viser.uplot.Series(
+                label="frame shown",
+                stroke="#222222",
+                width=0,
+                points=viser.uplot.Series_Points(
+                    show=True, size=12, fill="#ffffff", stroke="#222222", width=3
+                ),
+            ),
         )
 
     @staticmethod
@@ -124,11 +132,17 @@ class Timeline:
             self._slider.value = value  # type: ignore[misc]
 
     def set_errors(
-        self, frames: np.ndarray, raw: np.ndarray, aligned: np.ndarray | None, jumps: list[Jump]
+        self,
+        frames: np.ndarray,
+        raw: np.ndarray,
+        aligned: np.ndarray | None,
+        jumps: list[Jump],
+        shown: int | None = None,
     ) -> None:
-        """The plot: error per frame (raw, aligned if fitted) and the jumps, on the slider's x range."""
+        """The plot: error per frame (raw, aligned if fitted), the jumps and the frame the timeline
+        shows (a ring), on the slider's x range."""
         count = len(raw)
-        key = (count, self._max, aligned is not None)
+        key = (count, self._max, aligned is not None, shown)
         if key == self._plotted and aligned is None:
             return
         self._plotted = key
@@ -138,7 +152,9 @@ class Timeline:
             return
         keep = np.unique(np.linspace(0, count - 1, min(count, PLOT_POINTS)).round().astype(int))
         jump_frames = {j.frame for j in jumps}
-        keep = np.union1d(keep, np.flatnonzero(np.isin(frames, list(jump_frames))))
+        keep = np.union1d(
+            keep, np.flatnonzero(np.isin(frames, [*jump_frames, -1 if shown is None else shown]))
+        )
         if (aligned is not None) != self._aligned_shown:
             self._aligned_shown = aligned is not None
             self._plot.series = self._series(aligned=self._aligned_shown)
@@ -150,7 +166,14 @@ class Timeline:
         )
         # (the frames' own range where no input images came, and the slider has none)
         self._plot.scales = self._scales(max(self._max, int(frames.max())), _nice_top(top))
-        self._plot.data = (frames[keep].astype(np.float64), raw[keep], aligned_values[keep], marked[keep])
+        ring = np.where(frames == (-1 if shown is None else shown), raw, np.nan)
+        self._plot.data = (
+            frames[keep].astype(np.float64),
+            raw[keep],
+            aligned_values[keep],
+            marked[keep],
+            ring[keep],
+        )
         if not self._plot.visible:
             self._plot.visible = True
 

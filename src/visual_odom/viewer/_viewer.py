@@ -448,7 +448,9 @@ class Viewer:
         gt_points, _ = self._store.counts()
         self._metrics.update(self._has_ground_truth, gt_points, errors)
         jumps = self._jumps()
-        self._timeline.set_errors(errors.frames, errors.raw, errors.aligned, jumps)
+        with self._timeline_lock:
+            shown = self._viewing
+        self._timeline.set_errors(errors.frames, errors.raw, errors.aligned, jumps, shown)
         self._timeline.set_hints(self._hint_lines(jumps))
         if self._align:
             self._scene.set_alignment(
@@ -505,8 +507,10 @@ class Viewer:
         """What the page shows now, read back from the viewer's side of the page."""
         with self._timeline_lock:
             viewing = self._viewing
+        rates = self._rates(self._controls.source_status())
         return PageState(
-            loop_hz=self._rates().loop_hz,
+            loop_hz=rates.loop_hz,
+            rates=rates,
             legend=self._view.entries_shown,
             cameras=self.cameras(),
             drawn_points=self._scene.drawn_points(),
@@ -561,6 +565,8 @@ class PageState(NamedTuple):
 
     loop_hz: float | None
     """The student's loop rate shown (``Frequency.tick``)."""
+    rates: Rates
+    """Source, loop and estimate rates as the status shows them (None: "–")."""
     legend: list[str]
     """Labels of the legend's entries shown."""
     cameras: list[CameraView]

@@ -1,0 +1,82 @@
+"""Playback over a real bag, no ROS: pause holds frames, a step lets exactly one through, and
+every pass (each loop) is announced before it starts."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+from visual_odom.runtime.playback import Playback
+from visual_odom.sources import SourceItem, open_source
+
+
+class Emitted:
+    """What the playback emitted, in order: ``("frame", k)``, ``("truth", stamp)``, ``("other", topic)``."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[str, object]] = []
+        self.changed = threading.Condition()
+
+    def __call__(self, item: SourceItem) -> None:
+        with self.changed:
+            if item.frame is not None:
+                self.items.append(("frame", item.frame.number))
+            elif item.ground_truth is not None:
+                self.items.append(("truth", item.ground_truth.stamp_ns))
+            else:
+                self.items.append(("other", item.passthrough[0] if item.passthrough else None))
+            self.changed.notify_all()
+
+    def frames(self) -> list[int]:
+        with self.changed:
+            return [int(value) for kind, value in self.items if kind == "frame"]  # type: ignore[call-overload]
+
+    def wait_for(self, predicate, timeout: float = 20.0) -> None:  # type: ignore[no-untyped-def]
+        with self.changed:
+            assert self.changed.wait_for(lambda: predicate(list(self.items)), timeout), self.items
+
+
+def held_after(frame: int):  # type: ignore[no-untyped-def]
+    """The items after ``frame`` up to the next frame have gone out: the walk waits at that frame."""
+
+    def done(items: list[tuple[str, object]]) -> bool:
+        if ("frame", frame) not in items:
+            return False
+        after = items[items.index(("frame", frame)) + 1 :]
+        return any(kind == "truth" for kind, _ in after) and any(kind == "other" for kind, _ in after)
+
+    return done
+
+
+def test_pause_holds_frames_and_a_step_publishes_exactly_one_with_its_ground_truth(kitti_bag: Path) -> None:
+    emitted = Emitted()
+    playback = Playback(open_source(bag=kitti_bag), emitted, rate=50.0)
+    playback.pause()
+    playback.start()
+    try:
+        emitted.wait_for(lambda items: len(items) >= 1)  # the camera info before frame 0 goes out
+        assert emitted.frames() == []
+        for k in range(3):
+            playback.step()
+            emitted.wait_for(held_after(k))
+            assert emitted.frames() == list(range(k + 1))
+        playback.resume()
+        assert playback.finished.wait(timeout=30)
+        assert emitted.frames() == list(range(20))
+    finally:
+        playback.stop()
+
+
+def test_a_step_while_playing_is_ignored_and_each_loop_is_a_new_pass(kitti_bag: Path) -> None:
+    emitted = Emitted()
+    passes: list[int] = []
+    playback = Playback(open_source(bag=kitti_bag), emitted, rate=100.0, loop=True, before_pass=passes.append)
+    playback.step()  # not paused: nothing to do
+    playback.start()
+    try:
+        emitted.wait_for(lambda items: sum(kind == "frame" for kind, _ in items) >= 45)
+        assert passes[:3] == [1, 2, 3] and playback.passes >= 3
+        frames = emitted.frames()
+        assert frames[:40] == list(range(20)) * 2  # every pass starts at frame 0
+    finally:
+        playback.stop()
