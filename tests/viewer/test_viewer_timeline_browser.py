@@ -171,6 +171,7 @@ def test_the_timeline_shows_frame_k_as_the_bag_has_it(page) -> None:  # type: ig
         differences.append(float(np.mean(np.abs(small.astype(np.float32) - shown))))
     assert int(np.argmin(differences)) == k
     assert differences[k] < 3.0  # JPEG's loss, nothing more
+    page.mouse.move(300, 600)  # no tooltip over the plot
     page.screenshot(path=str(SCREENSHOTS / "timeline.png"))
 
 
