@@ -214,6 +214,8 @@ def test_make_demo_loops_so_the_page_is_alive_after_30_s(browser, tmp_path: Path
             arg=[PANEL_IMAGES, before[0]],
         )
         page.screenshot(path=str(SCREENSHOTS / "demo_after_30s.png"))
+        page.get_by_role("tab", name="Console").click()
+        expect(page.locator(".visual-odom-console")).to_contain_text("pass 3: starting reference.py afresh")
         context.close()
     finally:
         code = cli.stop()

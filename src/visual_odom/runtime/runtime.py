@@ -170,6 +170,8 @@ class Runtime:
         if number == 1 or not self._restart_student_each_pass or self.student is None:
             return
         self.recorder.reset()
+        for listener in list(self._console_listeners):
+            listener(f"[visual-odom] pass {number}: starting {self.student.path.name} afresh")
         self.student.stop()
         # The old process's readers leave the graph a moment after it ends: wait for that, or
         # its stale entry would pass for the new process listening.
