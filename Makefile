@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint install browser bench clean
+.PHONY: demo test lint install browser cxx bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,7 +26,11 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests bench
 	$(BIN)/mypy
 
-test: $(STAMP) browser lint
+# C++ exercises: Debian's g++ and OpenCV (the ROS 2 side comes from the wheels in .venv).
+cxx:
+	@{ command -v g++ >/dev/null && command -v pkg-config >/dev/null && pkg-config --exists opencv4; } || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq g++ pkg-config libopencv-dev; }
+
+test: $(STAMP) browser cxx lint
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

@@ -77,7 +77,8 @@ def run(
     port: int = 8080,
 ) -> int:
     """Run the student's file (or nothing: ``serve``) against the chosen input."""
-    student_path = check_student_file(student_file) if student_file is not None else None
+    # With the viewer, a C++ file that does not compile shows its errors there and the runtime serves on.
+    student_path = check_student_file(student_file, build_cpp=not gui) if student_file is not None else None
     calib = load_calibration(options.calib) if options.calib is not None else None
     source: FrameSource | None = None
     if not options.live:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -246,7 +247,8 @@ class Runtime:
         if code == 0:
             message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
         else:
-            message = f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
+            how = f"exit code {code}" if code > 0 else _signal_name(-code)
+            message = f"student code {self.student.path.name} crashed ({how}); the runtime keeps serving"  # type: ignore[union-attr]
         log.log(logging.WARNING if code else logging.INFO, message)
         for listener in list(self._console_listeners):
             listener(f"[visual-odom] {message}")
@@ -321,3 +323,11 @@ def _rclpy_type(msgtype: str) -> type:
     module = importlib.import_module(f"{package}.msg")
     msg_type: type = getattr(module, name)
     return msg_type
+
+
+def _signal_name(signum: int) -> str:
+    """``SIGSEGV`` for 11: how a student process killed by a signal (a C++ crash) is reported."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"

@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from .. import cpp
 from ..errors import StudentCodeError
 from .controls import StudentState, StudentStatus
 from .student_main import RUNTIME_PID_ENV
@@ -18,11 +19,19 @@ from .student_main import RUNTIME_PID_ENV
 _STOP_GRACE_S = 5.0
 
 
-def check_student_file(path: str | Path) -> Path:
-    """The student's file, resolved, once it exists and compiles; else one clear error."""
+def check_student_file(path: str | Path, *, build_cpp: bool = True) -> Path:
+    """The student's file, resolved, once it exists and compiles; else one clear error.
+
+    A C++ file is compiled (or found in the build cache) unless ``build_cpp`` is false: with the
+    viewer, its compiler errors go to the console when the runtime starts it, and the runtime serves on.
+    """
     path = Path(path).resolve()
     if not path.is_file():
-        raise StudentCodeError(f"student file {path} does not exist; give the path of your exercise .py file")
+        raise StudentCodeError(f"student file {path} does not exist; give the path of your exercise .py or .cpp file")
+    if cpp.is_cpp(path):
+        if build_cpp:
+            cpp.build_student(path)
+        return path
     try:
         compile(path.read_bytes(), str(path), "exec")
     except SyntaxError as err:
@@ -48,6 +57,8 @@ class StudentProcess:
         self._on_line = on_line
         self._on_exit = on_exit
         self._process: subprocess.Popen[str] | None = None
+        self._build_failed = False
+        """The last start found a C++ file that does not compile (its errors went to the console)."""
         self._lock = threading.Lock()
         self._stopped_by_us: set[int] = set()
         """PIDs of the runs we stopped: their exit is no crash."""
@@ -56,10 +67,16 @@ class StudentProcess:
 
     def start(self) -> None:
         with self._lock:
-            check_student_file(self.path)
             self.exited_at = None
+            if cpp.is_cpp(self.path):
+                command = self._build_cpp()
+                if command is None:
+                    return
+            else:
+                check_student_file(self.path)
+                command = [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path), *self.args]
             self._process = subprocess.Popen(
-                [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path), *self.args],
+                command,
                 cwd=self.path.parent,
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
@@ -71,6 +88,23 @@ class StudentProcess:
                 env={**os.environ, RUNTIME_PID_ENV: str(os.getpid())},
             )
             threading.Thread(target=self._pump, args=(self._process,), name="student-output", daemon=True).start()
+
+    def _build_cpp(self) -> list[str] | None:
+        """Compile the C++ file (or take it from the cache); None when it does not compile."""
+        self._build_failed = False
+        try:
+            build = cpp.build_student(self.path, self._on_line)
+        except StudentCodeError as err:
+            self._on_line(f"visual-odom: {err}")
+            self._build_failed = True
+            self._process = None
+            self.exited_at = time.monotonic()
+            if self._on_exit is not None:
+                self._on_exit(1)
+            return None
+        if build.cached:
+            self._on_line(f"visual-odom: {self.path.name} unchanged: using its cached build")
+        return [str(build.executable), *self.args]
 
     def _pump(self, process: subprocess.Popen[str]) -> None:
         assert process.stdout is not None
@@ -107,6 +141,8 @@ class StudentProcess:
     def status(self) -> StudentStatus:
         process = self._process
         if process is None:
+            if self._build_failed:
+                return StudentStatus("crashed", 1, str(self.path))
             return StudentStatus("none", None, str(self.path))
         code = process.poll()
         if code is None:
