@@ -5,6 +5,9 @@
 
 #include "rclcpp/rclcpp.hpp"
 
+// As the exercise's own runner: the skeleton writes `create_wall_timer(100ms, ...)` as it is.
+using namespace std::chrono_literals;  // NOLINT
+
 #include VISUAL_ODOM_STUDENT_FILE
 
 int main(int argc, char** argv) {
