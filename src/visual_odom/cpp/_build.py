@@ -13,13 +13,13 @@ libpython, so libpython is linked too (never initialised: no interpreter runs).
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
 import re
 import shlex
 import shutil
 import subprocess
-import sys
 import sysconfig
 import tempfile
 import time
@@ -81,7 +81,9 @@ def toolchain() -> Toolchain:
     """g++, OpenCV (pkg-config) and the ROS 2 wheels of this environment; else one clear error."""
     compiler = os.environ.get("CXX", "g++")
     if shutil.which(compiler) is None:
-        raise StudentCodeError(f"no C++ compiler ({compiler}): install g++ (apt-get install g++) to run .cpp files")
+        raise StudentCodeError(
+            f"no C++ compiler ({compiler}): install g++ (apt-get install g++) to run .cpp files"
+        )
     try:
         opencv = subprocess.run(
             ["pkg-config", "--cflags", "--libs", "opencv4"], capture_output=True, text=True, check=True
@@ -90,15 +92,14 @@ def toolchain() -> Toolchain:
         raise StudentCodeError(
             "OpenCV for C++ not found (pkg-config opencv4): install libopencv-dev and pkg-config"
         ) from err
-    prefix = Path(sys.prefix)
+    site, prefix = _ros_environment()
     ros_lib = prefix / "lib"
-    if not (ros_lib / "librcl.so").is_file():
-        raise StudentCodeError(f"no librcl.so in {ros_lib}: install visual-odom with its ros-jazzy wheels")
-    site = Path(sysconfig.get_paths()["platlib"])
     vendored = sorted(str(p) for p in site.glob("ros_*.libs") if p.is_dir())
     libpython = _libpython()
     library_path = ":".join([str(ros_lib), str(libpython.parent), *vendored])
-    ros_includes = sorted(p for p in (prefix / "include").iterdir() if p.is_dir() and not p.name.startswith("python"))
+    ros_includes = sorted(
+        p for p in (prefix / "include").iterdir() if p.is_dir() and not p.name.startswith("python")
+    )
     typesupport = sorted(p.name[3:-3] for p in ros_lib.glob("lib*__rosidl_typesupport_cpp.so"))
     compile_flags = (
         *CXXFLAGS,
@@ -113,14 +114,33 @@ def toolchain() -> Toolchain:
         f"-Wl,-rpath-link,{library_path}",
         "-Wl,--as-needed",
         *(f for f in opencv if f.startswith("-l") or f.startswith("-L")),
-        "-lrcl", "-lrmw", "-lrcutils", "-lrosidl_runtime_c", "-lrosidl_typesupport_cpp",
+        "-lrcl",
+        "-lrmw",
+        "-lrcutils",
+        "-lrosidl_runtime_c",
+        "-lrosidl_typesupport_cpp",
         *(f"-l{name}" for name in typesupport),
         "-Wl,--no-as-needed",
         str(libpython),
     )
-    version = subprocess.run([compiler, "--version"], capture_output=True, text=True).stdout
+    version = subprocess.run([compiler, "--version"], check=False, capture_output=True, text=True).stdout
     identity = json.dumps([version, compile_flags, link_flags])
     return Toolchain(compiler, compile_flags, link_flags, identity)
+
+
+def _ros_environment() -> tuple[Path, Path]:
+    """The site-packages holding the ros-jazzy wheels (found through rclpy, so a venv that shares
+    them through a .pth works too) and their prefix, whose lib/ and include/ the wheels fill."""
+    spec = importlib.util.find_spec("rclpy")
+    if spec is None or spec.origin is None:
+        raise StudentCodeError("rclpy is not installed: install visual-odom with its ros-jazzy wheels")
+    site = Path(spec.origin).resolve().parent.parent
+    prefix = site.parents[2]  # <prefix>/lib/pythonX.Y/site-packages
+    if not (prefix / "lib" / "librcl.so").is_file():
+        raise StudentCodeError(
+            f"no librcl.so in {prefix / 'lib'}: install visual-odom with its ros-jazzy wheels"
+        )
+    return site, prefix
 
 
 def _libpython() -> Path:
@@ -129,9 +149,10 @@ def _libpython() -> Path:
     if not (sysconfig.get_config_var("Py_ENABLE_SHARED") and libdir and name):
         raise StudentCodeError(
             "this Python has no shared libpython, which the ROS 2 wheels' librcl needs for C++: "
-            "use a Python built with --enable-shared (Debian's, or pyenv with PYTHON_CONFIGURE_OPTS=--enable-shared)"
+            "use a Python built with --enable-shared "
+            "(Debian's, or pyenv with PYTHON_CONFIGURE_OPTS=--enable-shared)"
         )
-    path = Path(libdir) / name
+    path = Path(str(libdir)) / str(name)
     if not path.exists():
         raise StudentCodeError(f"{path} is missing: reinstall Python with its shared library")
     return path
@@ -150,7 +171,9 @@ def _project_sources() -> list[Path]:
 
 def _run_compiler(args: list[str], on_line: Callable[[str], None]) -> bool:
     """Run the compiler, passing its output on line by line (as it prints it); True on success."""
-    process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace")
+    process = subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace"
+    )
     assert process.stdout is not None
     for line in process.stdout:
         on_line(line.rstrip("\n"))
@@ -171,7 +194,9 @@ def support_library(tools: Toolchain, on_line: Callable[[str], None]) -> Path:
             obj = Path(tmp) / f"{source.stem}.o"
             objects.append(str(obj))
             args = [tools.compiler, *tools.compile_flags, "-c", str(source), "-o", str(obj)]
-            processes.append(subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+            processes.append(
+                subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            )
         failed = False
         for process in processes:
             output, _ = process.communicate()
@@ -179,7 +204,9 @@ def support_library(tools: Toolchain, on_line: Callable[[str], None]) -> Path:
                 on_line(line)
             failed = failed or process.returncode != 0
         if failed:
-            raise StudentCodeError("visual_odom's C++ support library does not compile (output above): a bug to report")
+            raise StudentCodeError(
+                "visual_odom's C++ support library does not compile (output above): a bug to report"
+            )
         archive = Path(tmp) / library.name
         subprocess.run(["ar", "rcs", str(archive), *objects], check=True)
         _publish(Path(tmp), library.parent, [archive])
@@ -194,7 +221,7 @@ def student_kind(source: str) -> str:
     if _EXERCISE.search(source):
         return "hal"
     raise StudentCodeError(
-        "a C++ exercise defines `void exercise()` (HAL: #include \"WebGUI.hpp\"), "
+        'a C++ exercise defines `void exercise()` (HAL: #include "WebGUI.hpp"), '
         "`class UserNode : public rclcpp::Node` (ROS 2-direct) or its own main()"
     )
 
@@ -225,11 +252,22 @@ def build_student(path: Path, on_line: Callable[[str], None] = print) -> Build:
             runner = RUNNERS_DIR / ("hal_main.cpp" if kind == "hal" else "node_main.cpp")
             sources = [f"-DVISUAL_ODOM_STUDENT_FILE={_c_string(str(path))}", str(runner)]
         args = [
-            tools.compiler, *tools.compile_flags, f"-I{path.parent}", "-MMD", "-MF", str(depfile),
-            *sources, "-o", str(out), str(library), *tools.link_flags,
+            tools.compiler,
+            *tools.compile_flags,
+            f"-I{path.parent}",
+            "-MMD",
+            "-MF",
+            str(depfile),
+            *sources,
+            "-o",
+            str(out),
+            str(library),
+            *tools.link_flags,
         ]
         if not _run_compiler(args, on_line):
-            raise StudentCodeError(f"{path.name} does not compile (compiler output above); fix it and run again")
+            raise StudentCodeError(
+                f"{path.name} does not compile (compiler output above); fix it and run again"
+            )
         deps = Path(tmp) / "deps.json"
         deps.write_text(json.dumps(_dependencies(depfile, exclude={path, *_project_sources()})))
         _publish(Path(tmp), entry, [out, deps])

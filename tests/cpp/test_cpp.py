@@ -80,7 +80,9 @@ void exercise() {
 """
 
 
-def test_hal_in_lockstep_gets_every_frame_once_and_pairs_ground_truth(kitti_bag: Path, tmp_path: Path) -> None:
+def test_hal_in_lockstep_gets_every_frame_once_and_pairs_ground_truth(
+    kitti_bag: Path, tmp_path: Path
+) -> None:
     student = tmp_path / "exercise.cpp"
     student.write_text(HAL_RECORDING_FRAMES)
     result = run_cli("run", student, "--bag", kitti_bag, "--lockstep", "--no-gui", "--out", tmp_path / "out")
@@ -113,7 +115,9 @@ def test_bundled_cpp_files_run_on_a_bag_in_lockstep(name: str, kitti_bag: Path, 
 
 @pytest.mark.parametrize("name", ["template.cpp", "ros2_direct_template.cpp", "reference.cpp"])
 def test_bundled_cpp_files_run_on_a_video(name: str, video_file: Path, tmp_path: Path) -> None:
-    result = run_cli("run", EXERCISES / name, "--video", video_file, "--lockstep", "--no-gui", "--out", tmp_path)
+    result = run_cli(
+        "run", EXERCISES / name, "--video", video_file, "--lockstep", "--no-gui", "--out", tmp_path
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads((tmp_path / "run.json").read_text())
     assert summary["frames_published"] == 40 and summary["frames_with_estimate"] == 40
@@ -123,13 +127,24 @@ def test_bundled_cpp_files_run_on_a_video(name: str, video_file: Path, tmp_path:
 
 
 def test_eval_scores_the_cpp_reference_like_a_python_solution(kitti_bag: Path, tmp_path: Path) -> None:
-    result = run_cli("eval", kitti_bag, "--solution", EXERCISES / "reference.cpp", "--json", tmp_path / "m.json")
+    result = run_cli(
+        "eval",
+        kitti_bag,
+        "--solution",
+        EXERCISES / "reference.cpp",
+        "--json",
+        tmp_path / "m.json",
+        "--out",
+        tmp_path / "out",
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     metrics = json.loads((tmp_path / "m.json").read_text())
     assert metrics["frames_estimated"] == 20
     assert metrics["ate_sim3_rmse_m"] < 0.1  # 20 frames, 14 m of road, ground-truth scale
-    assert metrics["rpe_rot_deg_per_100m"] is not None  # it publishes its orientation (show_estimated_pose)
     assert "ate_sim3_rmse_m" in result.stdout
+    (estimated,) = (tmp_path / "out").glob("estimated*.tum")
+    quaternions = _tum(estimated)[:, 4:]
+    assert np.abs(quaternions[-1, :3]).max() > 1e-3  # it publishes its orientation (show_estimated_pose)
 
 
 EXERCISE_SKELETON = """\
@@ -165,7 +180,9 @@ def test_the_exercise_text_user_node_skeleton_compiles_and_spins(kitti_bag: Path
     student.write_text(EXERCISE_SKELETON)
     result = run_cli("run", student, "--bag", kitti_bag, "--no-gui")
     assert result.returncode == 0, result.stdout + result.stderr
-    assert re.search(r"\[INFO\] \[\d+\.\d{9}\] \[user_node\]: control cycle 5\b", result.stdout), result.stdout
+    assert re.search(r"\[INFO\] \[\d+\.\d{9}\] \[user_node\]: control cycle 5\b", result.stdout), (
+        result.stdout
+    )
 
 
 TYPICAL_NODE = r"""
@@ -202,7 +219,8 @@ class UserNode : public rclcpp::Node {
         [this](const sensor_msgs::msg::CameraInfo::SharedPtr msg) { fx_ = msg->k[0]; });
     points_ = create_publisher<geometry_msgs::msg::PointStamped>("/webgui/estimated_point", 10);
     timer_ = create_wall_timer(std::chrono::milliseconds(50), [this]() { ++ticks_; });
-    RCLCPP_INFO_STREAM(get_logger(), "node " << get_name() << " up at " << now().seconds() << " gain " << gain_);
+    RCLCPP_INFO_STREAM(get_logger(),
+                       "node " << get_name() << " up at " << now().seconds() << " gain " << gain_);
   }
   ~UserNode() override {
     std::printf("counts images=%d const_shared=%d gray=%d truth=%d fx=%.3f ticks>0=%d\n",
@@ -232,20 +250,36 @@ class UserNode : public rclcpp::Node {
 """
 
 
-def test_a_typical_student_node_gets_every_frame_through_each_callback_form(kitti_bag: Path, tmp_path: Path) -> None:
+def test_a_typical_student_node_gets_every_frame_through_each_callback_form(
+    kitti_bag: Path, tmp_path: Path
+) -> None:
     student = tmp_path / "node.cpp"
     student.write_text(TYPICAL_NODE)
     result = run_cli(
-        "run", student, "--bag", kitti_bag, "--lockstep", "--no-gui", "--out", tmp_path / "out",
-        "--", "--ros-args", "-p", "gain:=2.5",
+        "run",
+        student,
+        "--bag",
+        kitti_bag,
+        "--lockstep",
+        "--no-gui",
+        "--out",
+        tmp_path / "out",
+        "--",
+        "--ros-args",
+        "-p",
+        "gain:=2.5",
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "[student_odometry]: node student_odometry up at" in result.stdout and "gain 2.5" in result.stdout
-    counts = re.search(r"counts images=(\d+) const_shared=(\d+) gray=(\d+) truth=(\d+) fx=([\d.]+) ticks>0=1", result.stdout)
+    counts = re.search(
+        r"counts images=(\d+) const_shared=(\d+) gray=(\d+) truth=(\d+) fx=([\d.]+) ticks>0=1", result.stdout
+    )
     assert counts is not None, result.stdout
     images, const_shared, gray, truth, fx = counts.groups()
     assert images == const_shared == gray == "20"
-    assert int(truth) > 0 and float(fx) == pytest.approx(718.856)  # BEST_EFFORT ground truth; latched intrinsics
+    assert int(truth) > 0 and float(fx) == pytest.approx(
+        718.856
+    )  # BEST_EFFORT ground truth; latched intrinsics
     estimated = _tum(tmp_path / "out" / "estimated.tum")
     np.testing.assert_allclose(estimated[:, 1], 2.5 * np.arange(1, 21))
 
@@ -253,7 +287,10 @@ def test_a_typical_student_node_gets_every_frame_through_each_callback_form(kitt
 @pytest.mark.parametrize(
     ("source", "expected"),
     [
-        ('#include "WebGUI.hpp"\nvoid exercise() {\n  int x = undefined_name;\n}\n', r"bad\.cpp:3:11: error: .*undefined_name"),
+        (
+            '#include "WebGUI.hpp"\nvoid exercise() {\n  int x = undefined_name;\n}\n',
+            r"bad\.cpp:3:11: error: .*undefined_name",
+        ),
         (
             '#include "rclcpp/rclcpp.hpp"\nclass UserNode : public rclcpp::Node {\n public:\n'
             '  UserNode() : Node("n") { create_service(); }\n};\n',
@@ -291,11 +328,11 @@ def test_with_the_viewer_a_compile_error_goes_to_the_console_and_the_runtime_ser
         runtime.start()
         assert any(re.search(r"exercise\.cpp:3:\d+: error", line) for line in lines), lines
         assert runtime.student_status().state == "crashed"
-        assert wait_until(lambda: runtime.playback.frames_emitted > 2)  # the source plays on
+        assert wait_until(lambda: runtime.source_status().frame_index > 2)  # the source plays on
         student.write_text((EXERCISES / "template.cpp").read_text())  # fixed, then restarted from the page
         runtime.restart_student()
         assert runtime.student_status().state == "running"
-        assert wait_until(lambda: runtime.recorder.summary()["frames_with_estimate"] > 0)
+        assert wait_until(lambda: bool(runtime.recorder.estimates), timeout=30)
     finally:
         runtime.close()
 
@@ -311,12 +348,12 @@ void exercise() {
     cv::Mat image = WebGUI::get_image();
     if (!image.empty() && WebGUI::get_frame_index() != last) {
       last = WebGUI::get_frame_index();
-      WebGUI::show_estimated_point({0.0, 0.0, 0.0});
       if (last == 2) {
         std::printf("about to crash\n");
         std::fflush(stdout);
         *static_cast<volatile int*>(nullptr) = 1;
       }
+      WebGUI::show_estimated_point({0.0, 0.0, 0.0});
     }
     freq.tick();
   }
@@ -324,7 +361,9 @@ void exercise() {
 """
 
 
-def test_a_segfaulting_student_shows_as_crashed_and_the_runtime_keeps_serving(kitti_bag: Path, tmp_path: Path) -> None:
+def test_a_segfaulting_student_shows_as_crashed_and_the_runtime_keeps_serving(
+    kitti_bag: Path, tmp_path: Path
+) -> None:
     student = tmp_path / "crash.cpp"
     student.write_text(SEGFAULT)
     result = run_cli("run", student, "--bag", kitti_bag, "--rate", "5", "--no-gui", "--out", tmp_path / "out")
@@ -333,7 +372,7 @@ def test_a_segfaulting_student_shows_as_crashed_and_the_runtime_keeps_serving(ki
     assert "crash.cpp crashed (SIGSEGV); the runtime keeps serving" in result.stderr
     summary = json.loads((tmp_path / "out" / "run.json").read_text())
     assert summary["frames_published"] == 20  # the source went on to the end
-    assert summary["frames_with_estimate"] == 3
+    assert summary["frames_with_estimate"] == 2  # frames 0 and 1; it died on frame 2
 
 
 def test_a_second_build_hits_the_cache_until_the_file_or_its_header_changes(tmp_path: Path) -> None:
@@ -358,7 +397,9 @@ def test_a_rerun_of_an_unchanged_file_says_it_used_the_cache(kitti_bag: Path, tm
     second = run_cli("run", student, "--bag", kitti_bag, "--no-gui", "--rate", "10")
     assert first.returncode == second.returncode == 0, first.stdout + second.stdout
     assert re.search(r"compiled exercise\.cpp in \d+\.\d s", first.stdout)
-    assert "compiling" not in second.stdout and "exercise.cpp unchanged: using its cached build" in second.stdout
+    assert (
+        "compiling" not in second.stdout and "exercise.cpp unchanged: using its cached build" in second.stdout
+    )
 
 
 TOPICS_PRINTER = r"""
@@ -385,12 +426,16 @@ def test_the_cpp_topics_are_those_of_topics_py(tmp_path: Path) -> None:
     student = tmp_path / "topics.cpp"
     student.write_text(TOPICS_PRINTER)
     printed = subprocess.run(
-        [build_student(student, on_line=lambda _: None).executable], capture_output=True, text=True, check=True
+        [build_student(student, on_line=lambda _: None).executable],
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout.splitlines()
+    reliability = {ReliabilityPolicy.RELIABLE: "RELIABLE", ReliabilityPolicy.BEST_EFFORT: "BEST_EFFORT"}
+    durability = {DurabilityPolicy.TRANSIENT_LOCAL: "TRANSIENT_LOCAL", DurabilityPolicy.VOLATILE: "VOLATILE"}
     python = [
-        f"{t.name} {t.type_name} "
-        f"{'RELIABLE' if t.qos.reliability == ReliabilityPolicy.RELIABLE else 'BEST_EFFORT'} "
-        f"{'TRANSIENT_LOCAL' if t.qos.durability == DurabilityPolicy.TRANSIENT_LOCAL else 'VOLATILE'} {t.qos.depth}"
+        f"{t.name} {t.type_name} {reliability[t.qos.reliability]} {durability[t.qos.durability]} "
+        f"{t.qos.depth}"
         for t in vars(topics).values()
         if isinstance(t, topics.Topic)
     ]
@@ -398,7 +443,9 @@ def test_the_cpp_topics_are_those_of_topics_py(tmp_path: Path) -> None:
     assert printed[-1] == f"{topics.WORLD_FRAME_ID} {topics.CAMERA_FRAME_ID}"
 
 
-def test_the_viewer_run_of_a_cpp_file_stops_cleanly(kitti_bag: Path, tmp_path: Path, build_cache: Path) -> None:
+def test_the_viewer_run_of_a_cpp_file_stops_cleanly(
+    kitti_bag: Path, tmp_path: Path, build_cache: Path
+) -> None:
     student = tmp_path / "exercise.cpp"
     student.write_text((EXERCISES / "template.cpp").read_text())
     runner = start_cli("run", student, "--bag", kitti_bag, "--loop", "--port", "18470")
