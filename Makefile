@@ -33,10 +33,11 @@ cxx:
 test: $(STAMP) browser cxx lint
 	$(BIN)/python -m pytest -q
 
-bench: $(STAMP)
+bench: $(STAMP) cxx
 	$(BIN)/python bench/transport.py
 	$(BIN)/python bench/vo.py
 	$(BIN)/python bench/viewer.py
+	$(BIN)/python bench/cpp.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info
