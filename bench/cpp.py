@@ -165,6 +165,7 @@ def main() -> None:
     parser.add_argument(
         "--rate", type=float, default=3.0, help="playback rate for the latency run (3 = 30 Hz)"
     )
+    parser.add_argument("--runs", type=int, default=3, help="latency runs per HAL")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
