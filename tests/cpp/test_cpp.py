@@ -470,3 +470,14 @@ def _binaries_running_from(folder: Path) -> list[int]:
         except OSError:
             pass
     return found
+
+
+def test_frequency_tick_publishes_the_measured_loop_rate(kitti_bag: Path, tmp_path: Path, ros_node) -> None:  # type: ignore[no-untyped-def]
+    from std_msgs.msg import Float32
+
+    rates: list[float] = []
+    ros_node.create_subscription(Float32, "/webgui/loop_rate", lambda msg: rates.append(msg.data), 10)
+    result = run_cli("run", EXERCISES / "template.cpp", "--bag", kitti_bag, "--no-gui")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert wait_until(lambda: len(rates) > 20)
+    assert 40.0 < float(np.median(rates[10:])) <= 51.0  # the template's default 50 Hz

@@ -247,8 +247,9 @@ class Runtime:
         if code == 0:
             message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
         else:
-            how = f"exit code {code}" if code > 0 else _signal_name(-code)
-            message = f"student code {self.student.path.name} crashed ({how}); the runtime keeps serving"  # type: ignore[union-attr]
+            how = f"exit code {code}" if code > 0 else _signal_name(-code)  # a C++ crash: SIGSEGV
+            name = self.student.path.name  # type: ignore[union-attr]
+            message = f"student code {name} crashed ({how}); the runtime keeps serving"
         log.log(logging.WARNING if code else logging.INFO, message)
         for listener in list(self._console_listeners):
             listener(f"[visual-odom] {message}")

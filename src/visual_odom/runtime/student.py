@@ -27,7 +27,9 @@ def check_student_file(path: str | Path, *, build_cpp: bool = True) -> Path:
     """
     path = Path(path).resolve()
     if not path.is_file():
-        raise StudentCodeError(f"student file {path} does not exist; give the path of your exercise .py or .cpp file")
+        raise StudentCodeError(
+            f"student file {path} does not exist; give the path of your exercise .py or .cpp file"
+        )
     if cpp.is_cpp(path):
         if build_cpp:
             cpp.build_student(path)
@@ -74,7 +76,8 @@ class StudentProcess:
                     return
             else:
                 check_student_file(self.path)
-                command = [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path), *self.args]
+                module = "visual_odom.runtime.student_main"
+                command = [sys.executable, "-u", "-m", module, str(self.path), *self.args]
             self._process = subprocess.Popen(
                 command,
                 cwd=self.path.parent,

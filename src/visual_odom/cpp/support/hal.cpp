@@ -159,7 +159,7 @@ class HalClient {
     bool has_ground_truth = node_->count_publishers(topics::GT_POSE.name) > 0;
     lock.lock();
     if (has_ground_truth || !truth_.empty()) {  // its pose comes on another topic and may trail the image
-      changed_.wait_for(lock, kGtWait, [&] { return truth_.count(stamp) > 0; });
+      wait(lock, kGtWait, [&] { return truth_.count(stamp) > 0; });
     }
     auto found = truth_.find(stamp);
     return found == truth_.end() ? std::vector<double>{} : found->second;
@@ -167,7 +167,7 @@ class HalClient {
 
   cv::Mat camera_matrix() {
     std::unique_lock<std::mutex> lock(mutex_);
-    if (!changed_.wait_for(lock, kCameraInfoWait, [this] { return !camera_matrix_.empty(); })) {
+    if (!wait(lock, kCameraInfoWait, [this] { return !camera_matrix_.empty(); })) {
       throw std::runtime_error(std::string("no camera intrinsics on ") + topics::CAMERA_INFO.name +
                                ": start your file with `visual-odom run` (or run `visual-odom serve`) so the "
                                "runtime publishes them");
@@ -249,6 +249,23 @@ class HalClient {
   }
 
  private:
+  /// Wait for `ready` up to `timeout`, in slices that notice a SIGTERM (then exit, lock released:
+  /// the bus thread that close() joins may need it).
+  template <class Predicate>
+  bool wait(std::unique_lock<std::mutex>& lock, std::chrono::milliseconds timeout, Predicate ready) {
+    auto end = Clock::now() + timeout;
+    while (!ready()) {
+      if (rclcpp::detail::signalled()) {
+        lock.unlock();
+        std::exit(0);
+      }
+      auto now = Clock::now();
+      if (now >= end) return false;
+      changed_.wait_for(lock, std::min<Clock::duration>(end - now, std::chrono::milliseconds(50)));
+    }
+    return true;
+  }
+
   /// The stamp of the frame get_image() last returned (now, before the first).
   builtin_interfaces::msg::Time stamp_message() {
     std::lock_guard<std::mutex> lock(mutex_);
