@@ -348,7 +348,7 @@ void exercise() {
     cv::Mat image = WebGUI::get_image();
     if (!image.empty() && WebGUI::get_frame_index() != last) {
       last = WebGUI::get_frame_index();
-      if (last == 2) {
+      if (last >= 2) {  // (>=: a loaded machine may skip a frame at 5x rate)
         std::printf("about to crash\n");
         std::fflush(stdout);
         *static_cast<volatile int*>(nullptr) = 1;
