@@ -38,7 +38,9 @@ RUNNERS_DIR = PACKAGE_DIR / "runners"
 CXX_SUFFIXES = (".cpp", ".cc", ".cxx")
 CXXFLAGS = ("-std=c++17", "-O2", "-pthread", "-fdiagnostics-color=never")
 KEPT_BUILDS = 50
-"""Student builds kept in the cache (the newest); each is a binary of about 1 MB."""
+"""Student builds kept in the cache (the newest); each is a binary of about 0.3 MB."""
+KEPT_SUPPORT = 5
+"""Versions of the HAL and rclcpp subset kept (0.8 MB each)."""
 
 _MAIN = re.compile(r"^\s*(?:int|auto)\s+main\s*\(", re.MULTILINE)
 _USER_NODE = re.compile(r"\bclass\s+UserNode\b")
@@ -185,6 +187,7 @@ def support_library(tools: Toolchain, on_line: Callable[[str], None]) -> Path:
     key = _digest([tools.identity.encode(), *(p.read_bytes() + str(p).encode() for p in _project_sources())])
     library = cache_dir() / f"support-{key}" / "libvisual_odom_cpp.a"
     if library.is_file():
+        os.utime(library.parent)  # in use: kept by _prune
         return library
     on_line("visual-odom: building the C++ HAL and rclcpp subset (once per version)")
     with tempfile.TemporaryDirectory(dir=_ensure(cache_dir())) as tmp:
@@ -322,10 +325,10 @@ def _publish(tmp: Path, entry: Path, files: list[Path]) -> None:
 
 
 def _prune(root: Path) -> None:
-    builds = sorted(
-        (p for p in root.iterdir() if p.is_dir() and not p.name.startswith((".", "support-", "tmp"))),
-        key=lambda p: p.stat().st_mtime,
-        reverse=True,
-    )
-    for old in builds[KEPT_BUILDS:]:
-        shutil.rmtree(old, ignore_errors=True)
+    """Keep the newest builds: KEPT_BUILDS students, KEPT_SUPPORT libraries."""
+    entries = [p for p in root.iterdir() if p.is_dir() and not p.name.startswith((".", "tmp"))]
+    for prefix_is_support, kept in ((False, KEPT_BUILDS), (True, KEPT_SUPPORT)):
+        group = [p for p in entries if p.name.startswith("support-") == prefix_is_support]
+        group.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+        for old in group[kept:]:
+            shutil.rmtree(old, ignore_errors=True)
