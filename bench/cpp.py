@@ -191,6 +191,9 @@ def main() -> None:
             )
         for name in ("template.cpp", "template.py"):
             print(f"lockstep throughput of {name} (50 Hz loop): {_throughput(bag, EXERCISES / name)}")
+        for name, (file_name, _) in readers.items():
+            reader = work / f"{file_name}-0" / file_name
+            print(f"lockstep throughput of a do-nothing {name} reader: {_throughput(bag, reader)}")
     sys.stdout.flush()
 
 
