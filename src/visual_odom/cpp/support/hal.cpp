@@ -64,8 +64,8 @@ class HalClient {
     rate_pub_ = node_->create_publisher<std_msgs::msg::Float32>(topics::LOOP_RATE.name, topics::LOOP_RATE.qos());
     processing_pub_ = node_->create_publisher<std_msgs::msg::Float32>(topics::PROCESSING_TIME.name,
                                                                      topics::PROCESSING_TIME.qos());
-    executor_.add_node(node_);
-    spin_thread_ = std::thread([this] { executor_.spin(); });
+    executor_->add_node(node_);
+    spin_thread_ = std::thread([this] { executor_->spin(); });
   }
 
   /// Deliver what was published, stop spinning, free the participant (at exit).
@@ -77,8 +77,9 @@ class HalClient {
     point_pub_->wait_for_all_acked(wait);
     pose_pub_->wait_for_all_acked(wait);
     processing_pub_->wait_for_all_acked(wait);
-    executor_.cancel();
+    executor_->cancel();
     if (spin_thread_.joinable()) spin_thread_.join();
+    executor_.reset();
     image_sub_.reset();
     gt_sub_.reset();
     camera_info_sub_.reset();
@@ -89,6 +90,7 @@ class HalClient {
     processing_pub_.reset();
     node_.reset();
     context_->shutdown("HAL closed");
+    context_.reset();  // the last reference: finalised, which frees the DDS participant
   }
 
   // --- bus callbacks: store, never compute
@@ -327,7 +329,8 @@ class HalClient {
 
   rclcpp::Context::SharedPtr context_;
   rclcpp::Node::SharedPtr node_;
-  rclcpp::executors::SingleThreadedExecutor executor_;
+  std::unique_ptr<rclcpp::executors::SingleThreadedExecutor> executor_ =
+      std::make_unique<rclcpp::executors::SingleThreadedExecutor>();
   std::thread spin_thread_;
   rclcpp::Subscription<Image>::SharedPtr image_sub_;
   rclcpp::Subscription<geometry_msgs::msg::PoseStamped>::SharedPtr gt_sub_;

@@ -133,7 +133,14 @@ builtin_interfaces::msg::Time now_stamp() { return Time(system_now_ns()); }
 // ---------------------------------------------------------------- context
 Context::Context() : context_(rcl_get_zero_initialized_context()), options_(rcl_get_zero_initialized_init_options()) {}
 
-Context::~Context() { shutdown("context destroyed"); }
+Context::~Context() {
+  shutdown("context destroyed");
+  // Finalised only here, when no node holds the context any more (rcl refuses before).
+  if (initialised_) {
+    release(rcl_context_fini(&context_));
+    release(rcl_init_options_fini(&options_));
+  }
+}
 
 void Context::init(int argc, char const* const* argv) {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -168,8 +175,6 @@ bool Context::shutdown(const std::string&) {
   if (!initialised_ || shut_down_) return false;
   shut_down_ = true;
   if (rcl_context_is_valid(&context_)) release(rcl_shutdown(&context_));
-  release(rcl_context_fini(&context_));
-  release(rcl_init_options_fini(&options_));
   return true;
 }
 
@@ -454,8 +459,8 @@ void SingleThreadedExecutor::remove_node(Node::SharedPtr node) {
 bool SingleThreadedExecutor::context_ok() const { return context_ && context_->is_valid(); }
 
 void SingleThreadedExecutor::spin() {
-  canceled_ = false;
   while (!canceled_ && context_ok()) wait_and_dispatch(kSignalPoll);
+  canceled_ = false;  // a cancel() ends this spin (even one made before it started), not the next
 }
 
 void SingleThreadedExecutor::spin_some() {
@@ -463,12 +468,20 @@ void SingleThreadedExecutor::spin_some() {
 }
 
 void SingleThreadedExecutor::spin_once(std::chrono::nanoseconds timeout) {
-  // One wait, as rclcpp's spin_once; a negative timeout waits in slices that notice a signal.
-  if (timeout.count() < 0) timeout = kSignalPoll;
-  if (context_ok()) wait_and_dispatch(timeout);
+  // Until one thing was handled or the timeout passed (negative: no timeout), in slices that
+  // notice a signal.
+  auto end = std::chrono::steady_clock::now() + timeout;
+  while (context_ok()) {
+    std::chrono::nanoseconds slice = kSignalPoll;
+    if (timeout.count() >= 0) {
+      auto left = end - std::chrono::steady_clock::now();
+      slice = std::max(std::chrono::nanoseconds(0), std::min<std::chrono::nanoseconds>(left, kSignalPoll));
+    }
+    if (wait_and_dispatch(slice) || (timeout.count() >= 0 && std::chrono::steady_clock::now() >= end)) return;
+  }
 }
 
-void SingleThreadedExecutor::wait_and_dispatch(std::chrono::nanoseconds timeout) {
+bool SingleThreadedExecutor::wait_and_dispatch(std::chrono::nanoseconds timeout) {
   std::vector<SubscriptionBase::SharedPtr> subscriptions;
   std::vector<TimerBase::SharedPtr> timers;
   {
@@ -478,15 +491,17 @@ void SingleThreadedExecutor::wait_and_dispatch(std::chrono::nanoseconds timeout)
     }
   }
   // Timers are ours (steady clock): the wait ends no later than the next one is due.
+  bool handled = false;
   for (auto& timer : timers) {
-    if (!timer->is_canceled()) timer->call_if_due();
+    if (!timer->is_canceled()) handled = timer->call_if_due() || handled;
   }
   for (auto& timer : timers) {
     if (!timer->is_canceled()) timeout = std::min(timeout, std::max(timer->time_until_trigger(), std::chrono::nanoseconds(0)));
   }
+  if (handled) timeout = std::chrono::nanoseconds(0);  // take what is ready, then return
   if (subscriptions.empty()) {
     if (timeout.count() > 0) std::this_thread::sleep_for(timeout);
-    return;
+    return handled;
   }
   if (!wait_set_ready_) {
     detail::check(rcl_wait_set_init(&wait_set_, subscriptions.size(), 0, 0, 0, 0, 0, context_->get_rcl_context(),
@@ -505,13 +520,17 @@ void SingleThreadedExecutor::wait_and_dispatch(std::chrono::nanoseconds timeout)
   rcl_ret_t ret = rcl_wait(&wait_set_, timeout.count());
   if (ret == RCL_RET_TIMEOUT) {
     rcl_reset_error();
-    return;
+    return handled;
   }
-  if (!context_ok()) return;  // shut down while waiting
+  if (!context_ok()) return handled;  // shut down while waiting
   detail::check(ret, "rcl_wait");
   for (size_t i = 0; i < subscriptions.size(); ++i) {
-    if (wait_set_.subscriptions[i] != nullptr) subscriptions[i]->take_and_dispatch();
+    if (wait_set_.subscriptions[i] != nullptr) {
+      subscriptions[i]->take_and_dispatch();
+      handled = true;
+    }
   }
+  return handled;
 }
 }  // namespace executors
 

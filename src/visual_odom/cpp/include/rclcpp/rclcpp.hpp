@@ -490,13 +490,14 @@ class SingleThreadedExecutor {
   void spin();
   /// What is ready now, without waiting.
   void spin_some();
-  /// Wait up to `timeout` (negative: until something is ready) and handle what is ready.
+  /// Wait until something is ready (at most `timeout`; negative: no limit) and handle it.
   void spin_once(std::chrono::nanoseconds timeout = std::chrono::nanoseconds(-1));
   void cancel() { canceled_ = true; }
 
  private:
   bool context_ok() const;
-  void wait_and_dispatch(std::chrono::nanoseconds timeout);
+  /// One wait of at most `timeout`; true if a callback ran.
+  bool wait_and_dispatch(std::chrono::nanoseconds timeout);
 
   std::mutex mutex_;
   std::vector<Node::WeakPtr> nodes_;
