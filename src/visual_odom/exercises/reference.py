@@ -1,12 +1,13 @@
 """Reference solution (HAL): the project's monocular odometry, with a swappable scale policy.
 
-    visual-odom run reference.py --bag BAG [-- --scale gt|ground|unit]
+    visual-odom run reference.py --bag BAG [-- --scale gt|ground|unit] [--detector shi-tomasi|fast]
     visual-odom eval BAG                       # runs this file in lockstep and prints metrics
 
 --scale gt      per-frame scale from the ground truth (the classroom standard; default)
 --scale ground  metric scale from the road plane and the camera height (nothing of the truth)
 --scale unit    every motion has length 1 (the exercise text's baseline)
 Without ground truth (video), gt falls back to unit.
+--detector      shi-tomasi (default, as the exercise text teaches) or fast corners
 """
 
 import argparse
@@ -15,15 +16,24 @@ import cv2
 
 import Frequency
 import WebGUI
-from visual_odom.odometry import SCALE_NAMES, GroundPlaneParams, MotionTracker, TrajectoryEstimator, scale_policy
+from visual_odom.odometry import (
+    DETECTOR_NAMES,
+    SCALE_NAMES,
+    GroundPlaneParams,
+    MotionTracker,
+    OdometryParams,
+    TrajectoryEstimator,
+    scale_policy,
+)
 
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 parser.add_argument("--scale", choices=SCALE_NAMES, default="gt")
+parser.add_argument("--detector", choices=DETECTOR_NAMES, default="shi-tomasi")
 parser.add_argument("--camera-height", type=float, default=1.65, help="metres above the road (KITTI: 1.65)")
 parser.add_argument("--camera-pitch", type=float, default=0.0, help="downward tilt, radians")
 args = parser.parse_args()
 
-true_positions = {}  # odometry frame -> ground-truth xyz, as it arrives with each frame
+true_positions: dict[int, list[float]] = {}  # odometry frame -> true xyz, as each frame brings it
 ground = GroundPlaneParams(args.camera_height, args.camera_pitch)
 odometer = None
 frame, last, lost = 0, -1, False
@@ -38,17 +48,22 @@ while True:
             if scale == "gt" and truth is None:
                 print("no ground truth with this input: using --scale unit")
                 scale = "unit"
-            odometer = TrajectoryEstimator(MotionTracker(WebGUI.getCameraMatrix()), scale_policy(scale, true_positions_m=true_positions, ground=ground))
+            tracker = MotionTracker(WebGUI.getCameraMatrix(), OdometryParams(detector=args.detector))
+            policy = scale_policy(scale, true_positions_m=true_positions, ground=ground)
+            odometer = TrajectoryEstimator(tracker, policy)
         if truth is not None:
             true_positions[frame] = truth
         motion, pose = odometer.process(image)
         frame += 1
         if motion.got_lost and not lost:
-            print(f"lost track at frame {last} ({motion.num_matches} tracks, {motion.num_inliers} inliers); restarting there")
+            tracks = f"{motion.num_matches} tracks, {motion.num_inliers} inliers"
+            print(f"lost track at frame {last} ({tracks}); restarting there")
         lost = motion.got_lost
         WebGUI.showEstimatedPose(pose)
         debug = image.copy()
-        text = f"frame {last}  tracks {motion.num_matches}  inliers {motion.num_inliers}  {motion.runtime_ms:.1f} ms"
-        cv2.putText(debug, text, (10, 45), cv2.FONT_HERSHEY_SIMPLEX, 1.4, (0, 0, 255) if lost else (0, 255, 0), 3)
+        counts = f"tracks {motion.num_matches}  inliers {motion.num_inliers}"
+        text = f"frame {last}  {counts}  {motion.runtime_ms:.1f} ms"
+        colour = (0, 0, 255) if lost else (0, 255, 0)
+        cv2.putText(debug, text, (10, 45), cv2.FONT_HERSHEY_SIMPLEX, 1.4, colour, 3)
         WebGUI.showImage(debug)
     Frequency.tick()

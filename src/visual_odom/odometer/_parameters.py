@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -13,7 +13,7 @@ from rclpy.parameter import Parameter
 
 from ..bus import topics
 from ..errors import OdometerParameterError, VisualOdomError
-from ..odometry import SCALE_NAMES, GroundPlaneParams, OdometryParams, ScaleName
+from ..odometry import DETECTOR_NAMES, SCALE_NAMES, GroundPlaneParams, OdometryParams, ScaleName
 
 NODE_NAME = "mono_odometer"
 PROG = "visual-odom odometer"
@@ -32,6 +32,7 @@ PARAMETERS = (
           "unit (every motion 1), gt (ground truth on /kitti/gt/pose; unit if there is none)"),
     _Spec("camera_height", 1.65, "height of the camera above the road, metres (KITTI: 1.65)", 0.0),
     _Spec("camera_pitch", 0.0, "downward tilt of the optical axis from the road plane, radians"),
+    _Spec("detector", _DEFAULT_ODOMETRY.detector, f"corner detector: {' or '.join(DETECTOR_NAMES)}"),
     _Spec("max_features", _DEFAULT_ODOMETRY.max_features, "number of tracks to keep alive", 0),
     _Spec("bucket_width", _DEFAULT_ODOMETRY.bucket_width, "bucketing cell width, pixels", 0),
     _Spec("bucket_height", _DEFAULT_ODOMETRY.bucket_height, "bucketing cell height, pixels", 0),
@@ -71,8 +72,9 @@ def settings_from(values: dict[str, Any]) -> OdometerSettings:
     for spec in PARAMETERS:
         value = values[spec.name]
         checked[spec.name] = _checked(spec, value)
-    if checked["scale"] not in SCALE_NAMES:
-        raise OdometerParameterError(_bad("scale", checked["scale"], f"one of {', '.join(SCALE_NAMES)}"))
+    for name, names in (("scale", SCALE_NAMES), ("detector", DETECTOR_NAMES)):
+        if checked[name] not in names:
+            raise OdometerParameterError(_bad(name, checked[name], f"one of {', '.join(names)}"))
     for name in ("odom_frame_id", "base_link_frame_id"):
         if not checked[name]:
             raise OdometerParameterError(_bad(name, "", "a non-empty frame id"))
@@ -82,14 +84,19 @@ def settings_from(values: dict[str, Any]) -> OdometerSettings:
             "give the child frame another name"
         )
     if abs(checked["camera_pitch"]) >= math.pi / 2:
-        raise OdometerParameterError(_bad("camera_pitch", checked["camera_pitch"], "an angle within ±π/2 (radians)"))
-    odometry_fields = ("max_features", "bucket_width", "bucket_height", "ransac_iters", "inlier_threshold", "motion_threshold")
+        pitch = checked["camera_pitch"]
+        raise OdometerParameterError(_bad("camera_pitch", pitch, "an angle within ±π/2 (radians)"))
+    odometry_fields = (
+        "detector", "max_features", "bucket_width", "bucket_height",
+        "ransac_iters", "inlier_threshold", "motion_threshold",
+    )  # fmt: skip
     try:
         odometry = OdometryParams(**{name: checked[name] for name in odometry_fields})
-        ground = GroundPlaneParams(camera_height_m=checked["camera_height"], camera_pitch_rad=checked["camera_pitch"])
+        ground = GroundPlaneParams(checked["camera_height"], camera_pitch_rad=checked["camera_pitch"])
     except VisualOdomError as err:  # cross-field checks of the library
         raise OdometerParameterError(f"odometer parameters: {err}") from err
-    return OdometerSettings(odometry, ground, checked["scale"], checked["odom_frame_id"], checked["base_link_frame_id"])
+    frames = checked["odom_frame_id"], checked["base_link_frame_id"]
+    return OdometerSettings(odometry, ground, checked["scale"], *frames)
 
 
 def _checked(spec: _Spec, value: Any) -> Any:
@@ -135,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     for spec in PARAMETERS:
         kind = type(spec.default)
-        choices = SCALE_NAMES if spec.name == "scale" else None
+        choices = {"scale": SCALE_NAMES, "detector": DETECTOR_NAMES}.get(spec.name)
         parser.add_argument(
             flag_of(spec.name), dest=spec.name, type=kind, choices=choices, default=None,
             metavar=None if choices else spec.name.upper(),
@@ -151,6 +158,7 @@ def parameter_overrides_from(argv: Sequence[str]) -> list[Parameter]:
     except RuntimeError as err:  # rclpy's RCLInvalidROSArgsError
         raise OdometerParameterError(f"bad --ros-args: {str(err).split(', at ')[0]}") from err
     args = build_parser().parse_args(plain)
-    return [Parameter(name, value=value) for name, value in vars(args).items() if value is not None]
+    parameter: Callable[..., Parameter] = Parameter  # rclpy's constructor has no annotations
+    return [parameter(name, value=value) for name, value in vars(args).items() if value is not None]
 
 

@@ -8,6 +8,7 @@ KITTI ``poses.txt`` convention). Scale comes from a separate, swappable policy::
     motion, pose = odometer.process(image)   # pose: 4×4, camera → camera 0
 """
 
+from ..errors import OdometryError
 from ._integrate import PoseIntegrator, TrajectoryEstimator
 from ._odometer import MotionTracker
 from ._scale import (
@@ -20,21 +21,23 @@ from ._scale import (
     UnitScale,
     scale_policy,
 )
-from ._types import MotionEstimate, OdometryError, OdometryParams
+from ._types import DETECTOR_NAMES, DetectorName, MotionEstimate, OdometryParams
 
 __all__ = [
+    "DETECTOR_NAMES",
     "SCALE_NAMES",
+    "DetectorName",
     "GroundPlaneParams",
     "GroundPlaneScale",
     "GroundTruthScale",
-    "MotionTracker",
     "MotionEstimate",
-    "TrajectoryEstimator",
+    "MotionTracker",
     "OdometryError",
     "OdometryParams",
     "PoseIntegrator",
     "ScaleName",
     "ScalePolicy",
+    "TrajectoryEstimator",
     "UnitScale",
     "scale_policy",
 ]

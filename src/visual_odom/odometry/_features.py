@@ -1,8 +1,9 @@
-"""Corners spread over the image (FAST + bucketing) and their Lucas-Kanade tracks.
+"""Corners spread over the image (Shi-Tomasi or FAST, bucketed) and their Lucas-Kanade tracks.
 
 Bucketing keeps the strongest corners of every grid cell rather than of the whole image: the
 weakly textured road keeps corners too (the ground-plane scale needs them) and no single
-textured building dominates the geometry.
+textured building dominates the geometry. Shi-Tomasi's quality level is relative to the best
+corner of each cell (as goodFeaturesToTrack run per cell), not to the image's.
 
 OpenCV's Python binding cannot hand a pyramid from ``buildOpticalFlowPyramid`` to
 ``calcOpticalFlowPyrLK`` (opencv/opencv#4777), so each LK call builds the pyramids it needs.
@@ -18,6 +19,7 @@ import numpy as np
 from ._types import OdometryParams
 
 _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.03)
+_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 0.03)
 
 
 class Tracks(NamedTuple):
@@ -40,12 +42,68 @@ class Tracks(NamedTuple):
 
 def detect_corners(gray: np.ndarray, existing: np.ndarray, params: OdometryParams) -> np.ndarray:
     """New corners (N×2 float32) for the buckets that the ``existing`` points leave unfilled."""
-    height, width = gray.shape
+    if params.detector == "shi-tomasi":
+        candidates = _shi_tomasi_candidates(gray, params)
+    else:
+        candidates = _fast_candidates(gray, params)
+    new = _spread(candidates, existing, gray.shape, params)
+    if params.detector == "shi-tomasi" and len(new):
+        # Found at half resolution: to the full image's nearest corner, to a fraction of a pixel.
+        new = cv2.cornerSubPix(gray, new.reshape(-1, 1, 2), (2, 2), (-1, -1), _SUBPIX_CRITERIA).reshape(-1, 2)
+    return new
+
+
+def _bucket_grid(shape: tuple[int, ...], params: OdometryParams) -> tuple[int, int, int]:
+    """Columns and rows of the bucket grid, and the number of corners each bucket holds."""
+    height, width = shape
+    cols, rows = -(-width // params.bucket_width), -(-height // params.bucket_height)
+    return cols, rows, max(1, round(params.max_features / (cols * rows)))
+
+
+def _bucket_of(points: np.ndarray, cols: int, params: OdometryParams) -> np.ndarray:
+    row, col = points[:, 1] // params.bucket_height, points[:, 0] // params.bucket_width
+    return np.asarray(row * cols + col, np.int64)
+
+
+def _shi_tomasi_candidates(gray: np.ndarray, params: OdometryParams) -> np.ndarray:
+    """Shi-Tomasi corners (goodFeaturesToTrack's minimum-eigenvalue score, local maxima), each
+    at least ``quality_level`` times the best of its bucket, strongest first.
+
+    Scored on the half-resolution image: 4× fewer pixels (the full-image score took ~3.5 ms of
+    a frame's budget here) and still corners that LK tracks; ``detect_corners`` refines them on
+    the full image."""
+    small = cv2.pyrDown(gray)
+    score = cv2.cornerMinEigenVal(small, 3)
+    peak = (score == cv2.dilate(score, np.ones((3, 3), np.uint8))) & (score > 0)
+    rows, cols_ = np.nonzero(peak)
+    strength = score[rows, cols_]
+    corners = np.column_stack([cols_, rows]).astype(np.float32) * 2 + 0.5
+    cols, grid_rows, _ = _bucket_grid(gray.shape, params)
+    bucket = _bucket_of(corners, cols, params)
+    best = np.zeros(cols * grid_rows, np.float32)
+    np.maximum.at(best, bucket, strength)
+    keep = strength >= params.quality_level * best[bucket]
+    order = np.argsort(-strength[keep], kind="stable")
+    strongest_first: np.ndarray = corners[keep][order]
+    return strongest_first
+
+
+def _fast_candidates(gray: np.ndarray, params: OdometryParams) -> np.ndarray:
+    """FAST corners, strongest first."""
     keypoints = cv2.FastFeatureDetector.create(params.fast_threshold).detect(gray)
     if not keypoints:
         return np.empty((0, 2), np.float32)
     strongest_first = np.argsort([-kp.response for kp in keypoints], kind="stable")
-    corners = np.asarray(cv2.KeyPoint.convert(keypoints), np.float32)[strongest_first]
+    corners: np.ndarray = np.asarray(cv2.KeyPoint.convert(keypoints), np.float32)[strongest_first]
+    return corners
+
+
+def _spread(
+    corners: np.ndarray, existing: np.ndarray, shape: tuple[int, ...], params: OdometryParams
+) -> np.ndarray:
+    """The strongest ``corners`` (given strongest first) that fill the buckets the ``existing``
+    points leave unfilled, away from the border and from each other."""
+    height, width = shape
     # A corner within a window of the border leaves the image (or the LK window) at once.
     margin = params.lk_window
     inside = np.all((corners >= margin) & (corners < np.array([width, height]) - margin), axis=1)
@@ -64,24 +122,19 @@ def detect_corners(gray: np.ndarray, existing: np.ndarray, params: OdometryParam
     corners = corners[np.sort(first)]
 
     # Bucketing: each bucket takes its strongest corners up to the cap, less the tracks it holds.
-    cols = -(-width // params.bucket_width)
-    num_buckets = cols * -(-height // params.bucket_height)
-    cap = max(1, round(params.max_features / num_buckets))
-
-    def bucket_of(points: np.ndarray) -> np.ndarray:
-        row, col = points[:, 1] // params.bucket_height, points[:, 0] // params.bucket_width
-        return np.asarray(row * cols + col, np.int64)
-
-    buckets = bucket_of(corners)
+    cols, rows, cap = _bucket_grid(shape, params)
+    buckets = _bucket_of(corners, cols, params)
     by_bucket = np.argsort(buckets, kind="stable")
     sorted_buckets = buckets[by_bucket]
     rank = np.arange(len(by_bucket)) - np.searchsorted(sorted_buckets, sorted_buckets)
-    room = cap - np.bincount(bucket_of(existing), minlength=num_buckets)[sorted_buckets]
+    room = cap - np.bincount(_bucket_of(existing, cols, params), minlength=cols * rows)[sorted_buckets]
     new: np.ndarray = corners[np.sort(by_bucket[rank < room])]
     return new
 
 
-def track_corners(previous: np.ndarray, current: np.ndarray, tracks: Tracks, params: OdometryParams) -> Tracks:
+def track_corners(
+    previous: np.ndarray, current: np.ndarray, tracks: Tracks, params: OdometryParams
+) -> Tracks:
     """The tracks found again in ``current``: pyramidal LK forwards, then backwards as a check."""
     if not tracks.size:
         return tracks

@@ -18,10 +18,11 @@ import time
 import cv2
 import numpy as np
 
+from ..errors import OdometryError
 from ..types import CameraIntrinsics
 from ._features import Tracks, detect_corners, track_corners
 from ._motion import estimate_motion, normalize
-from ._types import MotionEstimate, OdometryError, OdometryParams
+from ._types import MotionEstimate, OdometryParams
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
@@ -41,7 +42,12 @@ def camera_matrix_of(camera: CameraIntrinsics | np.ndarray) -> np.ndarray:
     matrix = camera.matrix if isinstance(camera, CameraIntrinsics) else np.asarray(camera, np.float64)
     if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
         raise OdometryError(f"the camera matrix must be a finite 3×3 matrix, not shape {matrix.shape}")
-    if matrix[0, 0] <= 0 or matrix[1, 1] <= 0 or matrix[0, 1] != 0 or not np.array_equal(matrix[2], [0, 0, 1]):
+    if (
+        matrix[0, 0] <= 0
+        or matrix[1, 1] <= 0
+        or matrix[0, 1] != 0
+        or not np.array_equal(matrix[2], [0, 0, 1])
+    ):
         raise OdometryError("the camera matrix must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")
     return matrix
 
@@ -118,7 +124,9 @@ class MotionTracker:
             got_lost=False,
         )
 
-    def _no_motion(self, start: float, matches: int, inliers: int, keyframe_changed: bool, got_lost: bool) -> MotionEstimate:
+    def _no_motion(
+        self, start: float, matches: int, inliers: int, keyframe_changed: bool, got_lost: bool
+    ) -> MotionEstimate:
         """The estimate of a frame without motion (skipped, lost, or the first)."""
         return MotionEstimate(
             frame=self._frame,
@@ -146,5 +154,7 @@ class MotionTracker:
 
     def _add_corners(self, gray: np.ndarray) -> None:
         corners = detect_corners(gray, self._tracks.latest, self.params)
-        self._tracks = Tracks(np.vstack([self._tracks.keyframe, corners]), np.vstack([self._tracks.latest, corners]))
+        self._tracks = Tracks(
+            np.vstack([self._tracks.keyframe, corners]), np.vstack([self._tracks.latest, corners])
+        )
         self._detected = self._tracks.size

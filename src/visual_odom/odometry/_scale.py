@@ -20,8 +20,8 @@ from typing import Literal, Protocol, get_args
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._types import MotionEstimate, OdometryError
-
+from ..errors import OdometryError
+from ._types import MotionEstimate
 
 ScaleName = Literal["gt", "ground", "unit"]
 """The scale policies by the names the commands and solutions take (``--scale NAME``)."""
@@ -141,7 +141,9 @@ class GroundPlaneScale:
         return self._filtered_speed() * frames if self._speeds else 0.0
 
     def _measure(self, speed: float) -> None:
-        outlier = len(self._speeds) >= 3 and abs(np.log(speed / self._filtered_speed())) > self.params.max_jump
+        outlier = (
+            len(self._speeds) >= 3 and abs(np.log(speed / self._filtered_speed())) > self.params.max_jump
+        )
         self._rejected = self._rejected + 1 if outlier else 0
         if self._rejected > self.params.window:  # a lasting change, not a blip: follow it
             self._speeds.clear()

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 import numpy as np
 
 from ..errors import OdometryError
+
+DetectorName = Literal["shi-tomasi", "fast"]
+"""Corner detectors by the names the commands and solutions take (``--detector NAME``)."""
+DETECTOR_NAMES: tuple[DetectorName, ...] = get_args(DetectorName)
 
 
 @dataclass(frozen=True)
@@ -17,6 +21,9 @@ class OdometryParams:
     Nothing here depends on a data set: thresholds are in pixels of the image the VO is given.
     """
 
+    detector: DetectorName = "shi-tomasi"
+    """``shi-tomasi``: goodFeaturesToTrack (minimum eigenvalue) run per bucket cell, each cell
+    against its own strongest corner; ``fast``: FAST corners, the strongest of each cell."""
     max_features: int = 500
     """Number of tracks to keep alive; bucketing spreads them over the image."""
     bucket_width: int = 64
@@ -24,6 +31,8 @@ class OdometryParams:
     """Grid cell of the bucketing; each cell holds at most ``max_features / cells`` features."""
     fast_threshold: int = 20
     """FAST intensity threshold of a corner; cells keep their strongest corners only."""
+    quality_level: float = 0.01
+    """Shi-Tomasi: a corner's minimum eigenvalue is at least this share of its cell's best."""
     min_distance: int = 8
     """New corners keep this far (pixels) from each other and from the tracks alive."""
     redetect_ratio: float = 0.8
@@ -46,12 +55,18 @@ class OdometryParams:
     """Fewer tracks, or fewer essential-matrix inliers, than this: the VO got lost."""
 
     def __post_init__(self) -> None:
+        if self.detector not in DETECTOR_NAMES:
+            raise OdometryError(
+                f"OdometryParams.detector must be one of {', '.join(DETECTOR_NAMES)}, not {self.detector!r}"
+            )
         for field in fields(self):
             value = getattr(self, field.name)
-            if value <= 0:
+            if not isinstance(value, str) and value <= 0:
                 raise OdometryError(f"OdometryParams.{field.name} must be positive, not {value}")
-        if self.redetect_ratio > 1.0 or self.ransac_prob >= 1.0:
-            raise OdometryError("OdometryParams.redetect_ratio must be <= 1 and ransac_prob < 1")
+        if self.redetect_ratio > 1.0 or self.ransac_prob >= 1.0 or self.quality_level >= 1.0:
+            raise OdometryError(
+                "OdometryParams.redetect_ratio must be <= 1, ransac_prob and quality_level < 1"
+            )
         if self.lk_window % 2 == 0:
             raise OdometryError(f"OdometryParams.lk_window must be odd, not {self.lk_window}")
 
