@@ -4,7 +4,9 @@ Runs the reference odometry (no ROS) on every sequence once per detector, and in
 same motions with each scale policy: ``gt`` (true keyframe distances) and ``ground`` (road plane,
 camera 1.65 m above it, pitch 0: nothing of the truth). The exercise text's textbook pipeline
 (``bench/vo.py``) runs beside it, with gt scale. One core (``cv2.setNumThreads(1)``); images are
-loaded first, so disk reads are not timed. Prints one row per run; asserts nothing.
+loaded first, so disk reads are not timed. Prints one row per run, with the median wall-clock
+and the median CPU time of a frame (the CPU time is what a shared machine disturbs least);
+asserts nothing.
 
     .venv/bin/python bench/vo_table.py [--detector shi-tomasi fast] [--set NAME=VALUE ...]
 
@@ -17,9 +19,11 @@ import argparse
 import itertools
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import fields
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -49,6 +53,7 @@ DATA = next(
 """The shared data beside the repository (or beside the folder of worktrees)."""
 SEQUENCES = {"00": "kitti00_300f", "07": "kitti07_160f"}
 KITTI_CAMERA_HEIGHT_M = 1.65
+T_ = TypeVar("T_")
 
 
 def overrides(pairs: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -67,14 +72,26 @@ def overrides(pairs: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
     return odometry, ground
 
 
-def row(label: tuple[str, str, str], poses: np.ndarray, truth: np.ndarray, ms: float) -> str:
-    """A table row: ``label`` is detector, scale policy and sequence."""
+def timed(step: Callable[[], T_], wall_ms: list[float], cpu_ms: list[float]) -> T_:
+    """``step()``, its wall-clock and its thread CPU time appended (ms)."""
+    wall, cpu = time.perf_counter(), time.thread_time()
+    result = step()
+    wall_ms.append((time.perf_counter() - wall) * 1e3)
+    cpu_ms.append((time.thread_time() - cpu) * 1e3)
+    return result
+
+
+def row(
+    label: tuple[str, str, str], poses: np.ndarray, truth: np.ndarray, ms: tuple[list[float], list[float]]
+) -> str:
+    """A table row: ``label`` is detector, scale policy and sequence; ``ms``: wall and CPU times."""
     detector, scale, sequence = label
     se3 = metrics.ate_se3_rmse_m(poses, truth)
     pct = 100 * se3 / metrics.path_length_m(truth)
     return (
         f"| {detector} | {scale} | {sequence} | {metrics.ate_sim3_rmse_m(poses, truth):.3f} | {se3:.3f} | "
-        f"{pct:.2f} | {metrics.scale_ratio(poses, truth):.3f} | {ms:.2f} |"
+        f"{pct:.2f} | {metrics.scale_ratio(poses, truth):.3f} | "
+        f"{np.median(ms[0]):.2f} | {np.median(ms[1]):.2f} |"
     )
 
 
@@ -97,9 +114,10 @@ def main() -> None:
         f"OpenCV {cv2.__version__}, cv2.setNumThreads(1): one core; overrides: {' '.join(args.set) or 'none'}"
     )
     print(
-        "| detector | scale | seq | ATE Sim(3) m | ATE SE(3) m | % of path | scale ratio | ms/frame |"
+        "| detector | scale | seq | ATE Sim(3) m | ATE SE(3) m | % of path | scale ratio "
+        "| ms/frame | CPU ms/frame |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for sequence in args.sequence:
         folder = args.data / SEQUENCES[sequence]
         images = [read_gray(f) for f in sorted((folder / "image_0").glob("*.png"))]
@@ -116,31 +134,27 @@ def main() -> None:
             }
             integrators = {name: PoseIntegrator() for name in policies}
             poses: dict[str, list[np.ndarray]] = {name: [] for name in policies}
-            times = []
+            times: tuple[list[float], list[float]] = ([], [])
             for image in images:
-                start = time.perf_counter()
-                motion = tracker.process(image)
-                times.append((time.perf_counter() - start) * 1e3)
+                motion = timed(partial(tracker.process, image), *times)
                 for name, policy in policies.items():
                     poses[name].append(integrators[name].update(motion, policy.scale_m(motion)))
             for name in policies:
                 print(
-                    row((detector, name, sequence), np.array(poses[name]), truth, float(np.median(times))),
+                    row((detector, name, sequence), np.array(poses[name]), truth, times),
                     flush=True,
                 )
         if not args.no_textbook:
-            start = time.perf_counter()
-            corners = cv2.goodFeaturesToTrack(images[0], 2000, 0.01, 7)
-            book_ms = [(time.perf_counter() - start) * 1e3]
+            book_ms: tuple[list[float], list[float]] = ([], [])
+            corners = timed(partial(cv2.goodFeaturesToTrack, images[0], 2000, 0.01, 7), *book_ms)
             motions = []
             for previous, current in itertools.pairwise(images):
-                start = time.perf_counter()
-                rotation, direction, corners = textbook_step(previous, current, corners, camera.matrix)
-                book_ms.append((time.perf_counter() - start) * 1e3)
+                step = partial(textbook_step, previous, current, corners, camera.matrix)
+                rotation, direction, corners = timed(step, *book_ms)
                 motions.append((rotation, direction))
             steps = np.linalg.norm(np.diff(truth[:, :3, 3], axis=0), axis=1)
             print(
-                row(("textbook", "gt", sequence), chain(motions, steps), truth, float(np.median(book_ms))),
+                row(("textbook", "gt", sequence), chain(motions, steps), truth, book_ms),
                 flush=True,
             )
 

@@ -74,7 +74,7 @@ def _shi_tomasi_candidates(gray: np.ndarray, params: OdometryParams) -> np.ndarr
     the full image."""
     small = cv2.pyrDown(gray)
     score = cv2.cornerMinEigenVal(small, 3)
-    peak = (score == cv2.dilate(score, np.ones((3, 3), np.uint8))) & (score > 0)
+    peak = (score == cv2.dilate(score, np.ones((3, 3), np.uint8))) & (score >= params.min_eigenvalue)
     rows, cols_ = np.nonzero(peak)
     strength = score[rows, cols_]
     corners = np.column_stack([cols_, rows]).astype(np.float32) * 2 + 0.5
@@ -82,7 +82,7 @@ def _shi_tomasi_candidates(gray: np.ndarray, params: OdometryParams) -> np.ndarr
     bucket = _bucket_of(corners, cols, params)
     best = np.zeros(cols * grid_rows, np.float32)
     np.maximum.at(best, bucket, strength)
-    keep = strength >= params.quality_level * best[bucket]
+    keep = (strength >= params.quality_level * best[bucket]) & (strength >= params.min_eigenvalue)
     order = np.argsort(-strength[keep], kind="stable")
     strongest_first: np.ndarray = corners[keep][order]
     return strongest_first

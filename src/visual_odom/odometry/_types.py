@@ -33,6 +33,9 @@ class OdometryParams:
     """FAST intensity threshold of a corner; cells keep their strongest corners only."""
     quality_level: float = 0.01
     """Shi-Tomasi: a corner's minimum eigenvalue is at least this share of its cell's best."""
+    min_eigenvalue: float = 1e-4
+    """Shi-Tomasi: and at least this (cornerMinEigenVal's unit, 3×3 block on the half-resolution
+    image): a flat cell (sky, smooth asphalt) gets no corners rather than ones LK cannot follow."""
     min_distance: int = 8
     """New corners keep this far (pixels) from each other and from the tracks alive."""
     redetect_ratio: float = 0.8
