@@ -23,21 +23,33 @@ _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 0.03)
 
 
 class Tracks(NamedTuple):
-    """Corner positions (N×2 float32 pixels) in the keyframe and in the latest frame."""
+    """Corner positions (N×2 float32 pixels) in the keyframe and in the latest frame, and each
+    corner's 3D position (N×3, keyframe optical frame, in units of the motion that brought the
+    odometry to the keyframe; NaN until a motion triangulated it)."""
 
     keyframe: np.ndarray
     latest: np.ndarray
+    structure: np.ndarray
 
     @classmethod
     def empty(cls) -> Tracks:
-        return cls(np.empty((0, 2), np.float32), np.empty((0, 2), np.float32))
+        return cls(np.empty((0, 2), np.float32), np.empty((0, 2), np.float32), np.empty((0, 3)))
 
     @property
     def size(self) -> int:
         return len(self.latest)
 
     def select(self, keep: np.ndarray) -> Tracks:
-        return Tracks(self.keyframe[keep], self.latest[keep])
+        return Tracks(self.keyframe[keep], self.latest[keep], self.structure[keep])
+
+    def added(self, corners: np.ndarray) -> Tracks:
+        """These tracks and new ``corners`` of the latest frame (not triangulated yet)."""
+        unknown = np.full((len(corners), 3), np.nan)
+        return Tracks(
+            np.vstack([self.keyframe, corners]),
+            np.vstack([self.latest, corners]),
+            np.vstack([self.structure, unknown]),
+        )
 
 
 def detect_corners(gray: np.ndarray, existing: np.ndarray, params: OdometryParams) -> np.ndarray:
@@ -152,4 +164,4 @@ def track_corners(
         & (np.linalg.norm(backward - tracks.latest, axis=1) < params.fb_threshold)
         & np.all((forward >= 0) & (forward <= np.array([width - 1, height - 1])), axis=1)
     )
-    return Tracks(tracks.keyframe[keep], forward[keep])
+    return Tracks(tracks.keyframe[keep], forward[keep], tracks.structure[keep])

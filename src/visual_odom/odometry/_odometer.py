@@ -107,7 +107,12 @@ class MotionTracker:
 
         keyframe, self._keyframe = self._keyframe, self._frame
         kept = tracks.select(motion.inliers)
-        self._tracks = Tracks(kept.latest, kept.latest)
+        relative_scale = _relative_scale(kept.structure, motion.points, self.params)
+        # The inliers, triangulated by this motion, in the new keyframe's frame (x = Rᵀ(p - c)).
+        structure = np.where(
+            motion.points[:, 2:] > 0, (motion.points - motion.direction) @ motion.rotation, np.nan
+        )
+        self._tracks = Tracks(kept.latest, kept.latest, structure)
         if self._tracks.size < self.params.redetect_ratio * self._detected:
             self._add_corners(gray)
         return MotionEstimate(
@@ -116,6 +121,7 @@ class MotionTracker:
             rotation=motion.rotation,
             direction=motion.direction,
             points=motion.points,
+            relative_scale=relative_scale,
             num_matches=tracks.size,
             num_inliers=inliers,
             runtime_ms=(time.perf_counter() - start) * 1e3,
@@ -134,6 +140,7 @@ class MotionTracker:
             rotation=np.eye(3),
             direction=np.zeros(3),
             points=np.empty((0, 3)),
+            relative_scale=float("nan"),
             num_matches=matches,
             num_inliers=inliers,
             runtime_ms=(time.perf_counter() - start) * 1e3,
@@ -154,7 +161,26 @@ class MotionTracker:
 
     def _add_corners(self, gray: np.ndarray) -> None:
         corners = detect_corners(gray, self._tracks.latest, self.params)
-        self._tracks = Tracks(
-            np.vstack([self._tracks.keyframe, corners]), np.vstack([self._tracks.latest, corners])
-        )
+        self._tracks = self._tracks.added(corners)
         self._detected = self._tracks.size
+
+
+def _relative_scale(before: np.ndarray, now: np.ndarray, params: OdometryParams) -> float:
+    """Length of this motion in units of the previous one, from the tracks both triangulated.
+
+    ``before``: the tracks' points as the previous motion triangulated them (keyframe frame,
+    its units; NaN where it did not); ``now``: the same tracks triangulated by this motion.
+    NaN with fewer than ``min_inliers`` tracks in common. Depth ratios of a far point are
+    noise, so only points within ``max_depth`` baselines of both motions count.
+    """
+    depth_before, depth_now = before[:, 2], now[:, 2]
+    with np.errstate(invalid="ignore"):
+        common = (
+            (depth_before > 0)
+            & (depth_now > 0)
+            & (depth_before < params.max_depth)
+            & (depth_now < params.max_depth)
+        )
+    if np.count_nonzero(common) < params.min_inliers:
+        return float("nan")
+    return float(np.exp(np.median(np.log(depth_before[common] / depth_now[common]))))

@@ -96,10 +96,10 @@ class GroundPlaneParams:
     min_inliers: int = 10
     ransac_hypotheses: int = 100
     window: int = 5
-    """Temporal filter: the median speed (metres per frame) of the last ``window`` accepted
-    measurements scales each motion; single frames with a bad plane fit thus do little harm."""
+    """Temporal filter: the median of the last ``window`` accepted measurements of the chain's
+    unit in metres scales each motion; single frames with a bad plane fit thus do little harm."""
     max_jump: float = 0.3
-    """A measurement more than this log-ratio away from the filtered speed is an outlier."""
+    """A measurement more than this log-ratio away from the filtered one is an outlier."""
 
     def __post_init__(self) -> None:
         if not self.camera_height_m > 0:
@@ -114,7 +114,10 @@ class GroundPlaneScale:
     The inlier points of each motion are triangulated with a unit baseline in the keyframe's
     optical frame (y down). RANSAC fits a plane to those below the horizon whose normal stays
     close to the expected "down" direction; its distance ``d`` makes the baseline
-    ``camera_height_m / d`` metres. Accepted measurements feed a median over recent frames.
+    ``camera_height_m / d`` metres. The odometry's relative scale (each motion's length in
+    units of the previous one) chains the motions in one unit, and each plane measures that
+    unit in metres: a median over the last measurements gives it, and no lag follows when the
+    car speeds up or slows down (a median of speeds lagged behind, 4 % short on KITTI 07).
     Until a first plane is found, motions have length 0.
     """
 
@@ -128,31 +131,42 @@ class GroundPlaneScale:
 
     def reset(self) -> None:
         self._rng = np.random.default_rng(self.seed)
-        self._speeds: deque[float] = deque(maxlen=self.params.window)
+        self._units: deque[float] = deque(maxlen=self.params.window)
         self._rejected = 0
+        self._length = 1.0  # of the last valid motion, in the chain's unit
+        self._frames = 0  # that motion spanned
 
     def scale_m(self, motion: MotionEstimate) -> float:
         if not motion.motion_estimate_valid:
             return 0.0
+        # The motion's length in the chain's unit: the odometry's relative scale, or, without
+        # one, the same speed per frame as the last motion.
         frames = motion.frame - motion.keyframe
+        relative = motion.relative_scale
+        if not np.isfinite(relative) or relative <= 0:
+            relative = frames / self._frames if self._frames else 1.0
+        self._length *= relative
+        self._frames = frames
+        if not 1e-3 < self._length < 1e3:  # keep the chain's unit near the motions' lengths
+            self._units = deque((unit * self._length for unit in self._units), maxlen=self.params.window)
+            self._length = 1.0
         distance = self.plane_distance(motion.points)
         if distance is not None:
-            self._measure(self.params.camera_height_m / distance / frames)
-        return self._filtered_speed() * frames if self._speeds else 0.0
+            self._measure(self.params.camera_height_m / distance / self._length)
+        return self._filtered_unit() * self._length if self._units else 0.0
 
-    def _measure(self, speed: float) -> None:
-        outlier = (
-            len(self._speeds) >= 3 and abs(np.log(speed / self._filtered_speed())) > self.params.max_jump
-        )
+    def _measure(self, unit: float) -> None:
+        """One measurement of the chain's unit in metres, unless it is an outlier."""
+        outlier = len(self._units) >= 3 and abs(np.log(unit / self._filtered_unit())) > self.params.max_jump
         self._rejected = self._rejected + 1 if outlier else 0
         if self._rejected > self.params.window:  # a lasting change, not a blip: follow it
-            self._speeds.clear()
+            self._units.clear()
             self._rejected, outlier = 0, False
         if not outlier:
-            self._speeds.append(speed)
+            self._units.append(unit)
 
-    def _filtered_speed(self) -> float:
-        return float(np.median(self._speeds))
+    def _filtered_unit(self) -> float:
+        return float(np.median(self._units))
 
     def plane_distance(self, points: np.ndarray) -> float | None:
         """Distance of the camera to the ground plane among ``points`` (N×3), None if unsure."""

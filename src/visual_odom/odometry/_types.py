@@ -53,6 +53,8 @@ class OdometryParams:
     forward-backward-checked LK tracks)."""
     motion_threshold: float = 2.0
     """Keyframe policy: integrate a frame only when the median track moved this far (pixels)."""
+    max_depth: float = 50.0
+    """Relative scale: tracks triangulated farther than this (in baselines) do not count."""
     min_tracks: int = 30
     min_inliers: int = 20
     """Fewer tracks, or fewer essential-matrix inliers, than this: the VO got lost."""
@@ -93,6 +95,9 @@ class MotionEstimate(NamedTuple):
     points: np.ndarray
     """N×3 inlier points triangulated in the keyframe's optical frame, in units of the
     keyframe-to-frame baseline (for the ground-plane scale); empty when not valid."""
+    relative_scale: float
+    """Length of this motion in units of the previous valid one (from the depths of the tracks
+    both triangulated); NaN when unknown (first motion, after a restart, too few tracks)."""
     num_matches: int
     """Tracks that survived Lucas-Kanade and the forward-backward check."""
     num_inliers: int
