@@ -19,7 +19,6 @@ import numpy as np
 from ._types import OdometryParams
 
 _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.03)
-_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 0.03)
 
 
 class Tracks(NamedTuple):
@@ -58,11 +57,7 @@ def detect_corners(gray: np.ndarray, existing: np.ndarray, params: OdometryParam
         candidates = _shi_tomasi_candidates(gray, params)
     else:
         candidates = _fast_candidates(gray, params)
-    new = _spread(candidates, existing, gray.shape, params)
-    if params.detector == "shi-tomasi" and len(new):
-        # Found at half resolution: to the full image's nearest corner, to a fraction of a pixel.
-        new = cv2.cornerSubPix(gray, new.reshape(-1, 1, 2), (2, 2), (-1, -1), _SUBPIX_CRITERIA).reshape(-1, 2)
-    return new
+    return _spread(candidates, existing, gray.shape, params)
 
 
 def _bucket_grid(shape: tuple[int, ...], params: OdometryParams) -> tuple[int, int, int]:
@@ -82,8 +77,9 @@ def _shi_tomasi_candidates(gray: np.ndarray, params: OdometryParams) -> np.ndarr
     at least ``quality_level`` times the best of its bucket, strongest first.
 
     Scored on the half-resolution image: 4× fewer pixels (the full-image score took ~3.5 ms of
-    a frame's budget here) and still corners that LK tracks; ``detect_corners`` refines them on
-    the full image."""
+    an 8 ms budget here) and still corners that LK follows; a corner's keyframe position is
+    where it was found, so refining it with cornerSubPix changed no figure of the table (and
+    took 0.3 ms)."""
     small = cv2.pyrDown(gray)
     score = cv2.cornerMinEigenVal(small, 3)
     peak = (score == cv2.dilate(score, np.ones((3, 3), np.uint8))) & (score >= params.min_eigenvalue)

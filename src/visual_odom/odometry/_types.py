@@ -38,9 +38,11 @@ class OdometryParams:
     image): a flat cell (sky, smooth asphalt) gets no corners rather than ones LK cannot follow."""
     min_distance: int = 8
     """New corners keep this far (pixels) from each other and from the tracks alive."""
-    redetect_ratio: float = 0.8
+    redetect_ratio: float = 0.6
     """Re-detect at a keyframe once fewer than this share of the tracks of the last detection
-    survive (relative, as a weakly textured image never fills every bucket)."""
+    survive (relative, as a weakly textured image never fills every bucket). At 0.8 KITTI
+    re-detected at every frame; 0.6 every other one, with the same accuracy on 00 and 07 and
+    ~0.6 ms (Shi-Tomasi) to 1.3 ms (FAST) less per frame."""
     lk_window: int = 11
     lk_levels: int = 3
     """Lucas-Kanade window side (pixels) and pyramid levels above the full image."""
