@@ -1,8 +1,10 @@
-"""The reference odometry on the 100 KITTI frames of the fixture, and its contracts.
+"""The reference odometry on the shipped KITTI frames, and its contracts.
 
-Targets asserted on the fixture (frames 0–99, ~70 m) are the issue's targets for the 300-frame
-sequence, unchanged: gt-scale ATE after Sim(3) <= 0.15 m; ground-plane scale (no ground truth)
-|scale_ratio - 1| <= 0.03 and ATE after SE(3) <= 2 % of the path length.
+Targets (issue 11), asserted for both detectors on the fixture frames of two sequences with
+different cameras (00: frames 0–99, 84 m; 07: frames 0–59, 22 m and a 95° turn): gt-scale ATE
+after Sim(3) <= 0.11 m on 00 and <= 0.03 m on 07 (half the exercise text's pipeline on the full
+sequences); ground-plane scale, no ground truth: |scale_ratio - 1| <= 0.03 and ATE after SE(3)
+<= 1 % of the path on each.
 """
 
 from __future__ import annotations
@@ -15,26 +17,37 @@ import cv2
 import numpy as np
 import pytest
 
-from visual_odom.trajectory import metrics
 from visual_odom.calibration import estimate_intrinsics, load_calibration
 from visual_odom.odometry import (
+    DETECTOR_NAMES,
     GroundPlaneParams,
     GroundPlaneScale,
     GroundTruthScale,
-    MotionTracker,
     MotionEstimate,
-    TrajectoryEstimator,
+    MotionTracker,
     OdometryError,
     OdometryParams,
     PoseIntegrator,
+    TrajectoryEstimator,
     UnitScale,
 )
+from visual_odom.trajectory import metrics
 from visual_odom.trajectory.files import read_kitti
 from visual_odom.types import CameraIntrinsics
 
-CREEK = Path(__file__).resolve().parents[2] / "shared" / "data" / "creek.mp4"
-"""Real footage without calibration (the project's shared data, beside the repository)."""
+CREEK = next(
+    (
+        p
+        for p in (up / "shared" / "data" / "creek.mp4" for up in Path(__file__).resolve().parents[1:4])
+        if p.exists()
+    ),
+    Path("creek.mp4"),
+)
+"""Real footage without calibration (the project's shared data, beside the repository or its
+folder of worktrees)."""
 KITTI_CAMERA_HEIGHT_M = 1.65
+KITTI07 = Path(__file__).resolve().parents[1] / "fixtures" / "kitti07_60f"
+GT_ATE_TARGET_M = {"00": 0.11, "07": 0.03}
 
 
 class Drive(NamedTuple):
@@ -44,13 +57,28 @@ class Drive(NamedTuple):
     motions: list[MotionEstimate]
 
 
+def _drive(folder: Path, params: OdometryParams) -> Drive:
+    """The frames of a KITTI folder, its calibration and ground truth, and one odometry run."""
+    images = [
+        np.asarray(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE))
+        for p in sorted((folder / "image_0").glob("*.png"))
+    ]
+    camera = load_calibration(folder / "calib.txt")
+    odometry = MotionTracker(camera, params)
+    return Drive(images, camera, read_kitti(folder / "poses.txt"), [odometry.process(i) for i in images])
+
+
 @pytest.fixture(scope="module")
 def drive(kitti_dir: Path) -> Drive:
-    """The fixture frames, their calibration and ground truth, and one odometry run over them."""
-    images = [np.asarray(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)) for p in sorted((kitti_dir / "image_0").glob("*.png"))]
-    camera = load_calibration(kitti_dir / "calib.txt")
-    odometry = MotionTracker(camera)
-    return Drive(images, camera, read_kitti(kitti_dir / "poses.txt"), [odometry.process(i) for i in images])
+    """KITTI 00 with the default odometry."""
+    return _drive(kitti_dir, OdometryParams())
+
+
+@pytest.fixture(scope="module", params=[(s, d) for s in GT_ATE_TARGET_M for d in DETECTOR_NAMES], ids=str)
+def any_drive(request: pytest.FixtureRequest, kitti_dir: Path) -> tuple[str, Drive]:
+    """Each sequence with each detector."""
+    sequence, detector = request.param
+    return sequence, _drive(kitti_dir if sequence == "00" else KITTI07, OdometryParams(detector=detector))
 
 
 def integrate(motions: list[MotionEstimate], policy: GroundTruthScale | GroundPlaneScale) -> np.ndarray:
@@ -58,16 +86,33 @@ def integrate(motions: list[MotionEstimate], policy: GroundTruthScale | GroundPl
     return np.array([integrator.update(m, policy.scale_m(m)) for m in motions])
 
 
-def test_ground_truth_scale_meets_the_ate_target(drive: Drive) -> None:
+def test_ground_truth_scale_meets_the_ate_target(any_drive: tuple[str, Drive]) -> None:
+    sequence, drive = any_drive
     poses = integrate(drive.motions, GroundTruthScale(drive.truth[:, :3, 3]))
     assert all(m.motion_estimate_valid for m in drive.motions[1:])
-    assert metrics.ate_sim3_rmse_m(poses, drive.truth) <= 0.15
+    assert metrics.ate_sim3_rmse_m(poses, drive.truth) <= GT_ATE_TARGET_M[sequence]
 
 
-def test_ground_plane_scale_meets_the_targets_without_ground_truth(drive: Drive) -> None:
-    poses = integrate(drive.motions, GroundPlaneScale(GroundPlaneParams(camera_height_m=KITTI_CAMERA_HEIGHT_M)))
+def test_ground_plane_scale_meets_the_targets_without_ground_truth(any_drive: tuple[str, Drive]) -> None:
+    _, drive = any_drive
+    poses = integrate(
+        drive.motions, GroundPlaneScale(GroundPlaneParams(camera_height_m=KITTI_CAMERA_HEIGHT_M))
+    )
     assert abs(metrics.scale_ratio(poses, drive.truth) - 1.0) <= 0.03
-    assert metrics.ate_se3_rmse_m(poses, drive.truth) <= 0.02 * metrics.path_length_m(drive.truth)
+    assert metrics.ate_se3_rmse_m(poses, drive.truth) <= 0.01 * metrics.path_length_m(drive.truth)
+
+
+def test_the_relative_scale_is_the_ratio_of_true_motion_lengths(any_drive: tuple[str, Drive]) -> None:
+    _, drive = any_drive
+    lengths = [
+        np.linalg.norm(drive.truth[m.frame, :3, 3] - drive.truth[m.keyframe, :3, 3])
+        for m in drive.motions[1:]
+    ]
+    measured = np.array([m.relative_scale for m in drive.motions[2:]])
+    assert np.isnan(drive.motions[1].relative_scale)  # the first motion has nothing to compare with
+    assert np.all(np.isfinite(measured))
+    errors = np.abs(np.log(measured * lengths[:-1] / np.array(lengths[1:])))
+    assert np.median(errors) < 0.01 and np.percentile(errors, 90) < 0.05
 
 
 def test_motions_are_in_the_camera_optical_frame(drive: Drive) -> None:
@@ -148,6 +193,10 @@ def test_bad_cameras_parameters_and_size_changes_are_refused(drive: Drive) -> No
         OdometryParams(max_features=0)
     with pytest.raises(OdometryError, match="odd"):
         OdometryParams(lk_window=10)
+    with pytest.raises(OdometryError, match="shi-tomasi, fast"):
+        OdometryParams(detector="harris")  # type: ignore[arg-type]  # what an untyped caller can pass
+    with pytest.raises(OdometryError, match="quality_level"):
+        OdometryParams(quality_level=1.5)
     with pytest.raises(OdometryError, match="camera_height_m"):
         GroundPlaneParams(camera_height_m=0.0)
     odometry = MotionTracker(drive.camera)
@@ -168,14 +217,21 @@ def test_the_odometer_chains_odometry_scale_and_poses(drive: Drive) -> None:
     assert motion.frame == 0 and np.array_equal(pose, np.eye(4))
 
 
-def _motion(frame: int, keyframe: int, points: np.ndarray, valid: bool = True) -> MotionEstimate:
-    return MotionEstimate(frame, keyframe, np.eye(3), np.array([0.0, 0.0, 1.0]), points, 0, 0, 0.0, valid, valid, False)
+def _motion(
+    frame: int, keyframe: int, points: np.ndarray, valid: bool = True, relative_scale: float = float("nan")
+) -> MotionEstimate:
+    direction = np.array([0.0, 0.0, 1.0])
+    return MotionEstimate(
+        frame, keyframe, np.eye(3), direction, points, relative_scale, 0, 0, 0.0, valid, valid, False
+    )
 
 
 def _road(distance: float, rng: np.random.Generator, count: int = 60) -> np.ndarray:
     """Points on a level road ``distance`` below the camera (y down), plus clutter above it."""
     road = np.column_stack([rng.uniform(-4, 4, count), np.full(count, distance), rng.uniform(3, 15, count)])
-    clutter = np.column_stack([rng.uniform(-4, 4, 20), rng.uniform(-2, 0.8 * distance, 20), rng.uniform(3, 15, 20)])
+    clutter = np.column_stack(
+        [rng.uniform(-4, 4, 20), rng.uniform(-2, 0.8 * distance, 20), rng.uniform(3, 15, 20)]
+    )
     return np.vstack([road, clutter])
 
 
@@ -193,6 +249,21 @@ def test_ground_plane_scale_is_height_over_plane_distance_filtered_over_time() -
     assert policy.scale_m(_motion(9, 8, sky, valid=False)) == 0.0
     policy.reset()
     assert policy.scale_m(_motion(1, 0, sky)) == 0.0  # no plane seen yet: no scale
+
+
+def test_ground_plane_scale_follows_a_speeding_car_without_lag() -> None:
+    """Speed up 5 % a frame: with the odometry's relative scale, each motion gets its own
+    length at once (a median of recent speeds would trail two frames behind, 10 % short)."""
+    rng = np.random.default_rng(3)
+    policy = GroundPlaneScale(GroundPlaneParams(camera_height_m=1.5))
+    speeds = 0.5 * 1.05 ** np.arange(12)
+    for k, speed in enumerate(speeds, start=1):
+        relative = float("nan") if k == 1 else 1.05
+        scale = policy.scale_m(_motion(k, k - 1, _road(1.5 / speed, rng), relative_scale=relative))
+        assert scale == pytest.approx(speed, rel=1e-6)
+    # A motion without a plane keeps the unit: its length follows the relative scale alone.
+    sky = np.column_stack([rng.uniform(-4, 4, 50), rng.uniform(-5, -1, 50), rng.uniform(5, 20, 50)])
+    assert policy.scale_m(_motion(13, 12, sky, relative_scale=1.05)) == pytest.approx(speeds[-1] * 1.05)
 
 
 def test_ground_plane_scale_rejects_planes_far_from_the_expected_normal() -> None:
@@ -240,3 +311,18 @@ def test_uncalibrated_video_tracks_and_reports_when_lost() -> None:
             assert m.num_matches < params.min_tracks or m.num_inliers < params.min_inliers
         if m.motion_estimate_valid:
             assert m.num_inliers >= params.min_inliers and not m.got_lost
+
+
+def test_the_detector_is_a_flag_and_a_parameter_of_the_odometer_node() -> None:
+    from visual_odom.errors import OdometerParameterError
+    from visual_odom.odometer._parameters import PARAMETERS, parameter_overrides_from, settings_from
+
+    defaults = {spec.name: spec.default for spec in PARAMETERS}
+    assert defaults["detector"] == "shi-tomasi"
+    [override] = parameter_overrides_from(["--detector", "fast"])
+    assert (override.name, override.value) == ("detector", "fast")
+    assert settings_from(defaults | {"detector": "fast"}).odometry.detector == "fast"
+    with pytest.raises(OdometerParameterError, match="parameter detector must be one of shi-tomasi, fast"):
+        settings_from(defaults | {"detector": "harris"})
+    with pytest.raises(OdometerParameterError, match="invalid choice: 'harris'"):
+        parameter_overrides_from(["--detector", "harris"])

@@ -55,8 +55,9 @@ class OdometryParams:
     forward-backward-checked LK tracks)."""
     motion_threshold: float = 2.0
     """Keyframe policy: integrate a frame only when the median track moved this far (pixels)."""
-    max_depth: float = 50.0
-    """Relative scale: tracks triangulated farther than this (in baselines) do not count."""
+    max_depth: float = 100.0
+    """Relative scale: tracks triangulated farther than this many baselines (parallax under
+    ~0.6°) do not count. At 50 the slow start of KITTI 07 (0.17 m a frame) had too few."""
     min_tracks: int = 30
     min_inliers: int = 20
     """Fewer tracks, or fewer essential-matrix inliers, than this: the VO got lost."""
