@@ -55,3 +55,10 @@ def showEstimatedPose(pose: "_np.ndarray") -> None:
     the camera's pose in camera 0's frame. Its position counts as showEstimatedPoint; its
     orientation lets the evaluation report rotation errors too (an addition to the exercise API)."""
     _hal.client().show_estimated_pose(pose)
+
+
+def showPoints(points: "_np.ndarray", colors: "_np.ndarray | None" = None) -> None:
+    """Show 3D points (N×3, camera 0's frame like your estimates, metres) in the viewer, with
+    optional N×3 RGB 0-255 colours; the viewer keeps the newest ones (an addition to the
+    exercise API)."""
+    _hal.client().show_points(points, colors)

@@ -217,6 +217,32 @@ def test_the_odometer_chains_odometry_scale_and_poses(drive: Drive) -> None:
     assert motion.frame == 0 and np.array_equal(pose, np.eye(4))
 
 
+def test_the_estimator_gives_each_motions_points_in_metres_in_camera_0s_frame(drive: Drive) -> None:
+    """With true lengths, the road under the cameras lies 1.65 m below them (KITTI's height).
+
+    Frames 20–40: over the first ten frames of 00 the triangulated road lies 10-20 % too deep
+    (the ground-plane scale runs short there too)."""
+    odometer = TrajectoryEstimator(MotionTracker(drive.camera), GroundTruthScale(drive.truth[:, :3, 3]))
+    odometer.process(drive.images[0])
+    assert len(odometer.points_m()) == 0  # no motion yet
+    road = GroundPlaneScale(GroundPlaneParams(camera_height_m=KITTI_CAMERA_HEIGHT_M))
+    heights: list[float] = []
+    for frame, image in enumerate(drive.images[1:41], start=1):
+        motion, pose = odometer.process(image)
+        if frame < 20:
+            continue
+        points = odometer.points_m(max_range_m=30.0)
+        assert 100 < len(points) <= len(motion.points)
+        in_camera = (points - pose[:3, 3]) @ pose[:3, :3]  # camera 0's frame -> this camera's
+        assert np.median(in_camera[:, 2]) > 0 and np.linalg.norm(in_camera, axis=1).max() < 40.0
+        height = road.plane_distance(in_camera)
+        if height is not None:
+            heights.append(height)
+    assert len(heights) > 15 and np.median(heights) == pytest.approx(KITTI_CAMERA_HEIGHT_M, abs=0.1)
+    odometer.reset()
+    assert len(odometer.points_m()) == 0
+
+
 def _motion(
     frame: int, keyframe: int, points: np.ndarray, valid: bool = True, relative_scale: float = float("nan")
 ) -> MotionEstimate:

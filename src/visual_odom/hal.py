@@ -8,6 +8,7 @@ so student code that calls ``rclpy.init()``/``rclpy.shutdown()`` itself does not
 from __future__ import annotations
 
 import atexit
+import contextlib
 import math
 import threading
 import time
@@ -17,19 +18,20 @@ import numpy as np
 import rclpy
 import rclpy.utilities
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rclpy.context import Context
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float32
 
 from .bus import topics
-from .calibration import intrinsics_from_camera_info
 from .bus.dds import configure_middleware
-from .errors import HalError
 from .bus.images import decode_image, encode_image
 from .bus.messages import pose_message
+from .bus.points import as_points, cloud_message
 from .bus.truth import TruthBuffer
+from .calibration import intrinsics_from_camera_info
+from .errors import HalError
 from .types import ns_to_stamp
 
 _GT_WAIT_S = 0.2
@@ -52,8 +54,8 @@ def init_rclpy() -> None:
     """Initialise rclpy's default context once, the way importing WebGUI promises."""
     configure_middleware()
     if rclpy.utilities.g_default_context is None:
-        rclpy.utilities.g_default_context = _SharedDefaultContext()
-    if not rclpy.ok():
+        rclpy.utilities.g_default_context = _SharedDefaultContext()  # type: ignore[assignment]
+    if not rclpy.utilities.ok():
         rclpy.init()
 
 
@@ -79,6 +81,7 @@ class HalClient:
         self._point_pub = topics.ESTIMATED_POINT.publisher(node)
         self._pose_pub = topics.ESTIMATED_POSE.publisher(node)
         self._debug_pub = topics.IMAGE_DEBUG.publisher(node)
+        self._points_pub = topics.POINTS.publisher(node)
         self._rate_pub = topics.LOOP_RATE.publisher(node)
         self._processing_pub = topics.PROCESSING_TIME.publisher(node)
         self._returned_at: float | None = None
@@ -100,16 +103,14 @@ class HalClient:
             pass
         self._executor.shutdown(timeout_sec=1.0)
         self._spin_thread.join(timeout=1.0)  # it checks the context once more on its way out
-        self._node.destroy_node()
+        self._node.destroy_node()  # type: ignore[no-untyped-call]  # rclpy has no annotation here
         for context in (self._context, rclpy.utilities.get_default_context()):
             context.try_shutdown()
             context.destroy()  # frees the DDS participant and its shared-memory segment
 
     def _spin(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # the context shut down at interpreter exit
             self._executor.spin()
-        except Exception:  # context shut down at interpreter exit
-            pass
 
     # --- bus callbacks: store, never compute
     def _on_image(self, raw: bytes) -> None:
@@ -192,7 +193,13 @@ class HalClient:
         msg = PoseStamped(pose=pose_message(matrix))
         self._stamp(msg.header)
         self._pose_pub.publish(msg)
-        self.show_estimated_point(matrix[:3, 3])
+        self.show_estimated_point(matrix[:3, 3].tolist())
+
+    def show_points(self, points: object, colors: object = None) -> None:
+        """3D points (N×3, the estimates' frame) with optional RGB colours, stamped with the frame."""
+        msg = cloud_message(*as_points(points, colors))
+        self._stamp(msg.header)
+        self._points_pub.publish(msg)
 
     def _stamp(self, header: object) -> None:
         header.stamp.sec, header.stamp.nanosec = ns_to_stamp(self._stamp_ns())  # type: ignore[attr-defined]
@@ -218,7 +225,9 @@ def as_display_image(image: object) -> np.ndarray:
         converted = image
     elif np.issubdtype(image.dtype, np.floating):
         if not np.all(np.isfinite(image)) or image.min() < 0.0 or image.max() > 1.0:
-            raise ValueError("showImage takes float images with values in [0, 1]; scale yours or convert to uint8")
+            raise ValueError(
+                "showImage takes float images with values in [0, 1]; scale yours or convert to uint8"
+            )
         converted = (image * 255.0 + 0.5).astype(np.uint8)
     else:
         raise TypeError(f"showImage takes uint8 or float images in [0, 1], got dtype {image.dtype}")
@@ -279,7 +288,7 @@ _client_lock = threading.Lock()
 
 def client() -> HalClient:
     """The process's HAL client, created on first use (so importing the HAL only inits rclpy)."""
-    global _client
+    global _client  # noqa: PLW0603  (one lazily created client per process, under the lock)
     with _client_lock:
         if _client is None:
             _client = HalClient()

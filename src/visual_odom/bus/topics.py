@@ -19,22 +19,25 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from sensor_msgs.msg import CameraInfo, Image
 from rclpy.subscription import Subscription
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Float32
 
-RELIABLE_10 = QoSProfile(
+_qos: Callable[..., QoSProfile] = QoSProfile
+"""rclpy's QoSProfile, typed (its constructor has no annotations)."""
+
+RELIABLE_10 = _qos(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
 )
 """rclpy's default QoS: what the exercise's output topics use."""
 
-BEST_EFFORT_10 = QoSProfile(
+BEST_EFFORT_10 = _qos(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT
 )
 """Ground truth as KITTI bags record it. A BEST_EFFORT subscriber also receives from RELIABLE
 publishers, so input subscriptions use it to accept either."""
 
-LATCHED_1 = QoSProfile(
+LATCHED_1 = _qos(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
@@ -88,6 +91,8 @@ ESTIMATED_POINT = Topic("/webgui/estimated_point", PointStamped, RELIABLE_10)
 ESTIMATED_POSE = Topic("/webgui/estimated_pose", PoseStamped, RELIABLE_10)
 """Optional: the estimate's orientation too (``WebGUI.showEstimatedPose``), for rotation errors."""
 IMAGE_DEBUG = Topic("/webgui/image_debug", Image, RELIABLE_10)
+POINTS = Topic("/webgui/points", PointCloud2, RELIABLE_10)
+"""Optional: 3D points in the estimates' frame (``WebGUI.showPoints``), drawn by the viewer."""
 LOOP_RATE = Topic("/webgui/loop_rate", Float32, RELIABLE_10)
 """The student's loop rate in Hz, as ``Frequency.tick`` measures it."""
 PROCESSING_TIME = Topic("/webgui/processing_ms", Float32, RELIABLE_10)

@@ -8,6 +8,7 @@
 --scale unit    every motion has length 1 (the exercise text's baseline)
 Without ground truth (video), gt falls back to unit.
 --detector      shi-tomasi (default, as the exercise text teaches) or fast corners
+--no-points     do not show the points triangulated at each keyframe (WebGUI.showPoints)
 """
 
 import argparse
@@ -29,6 +30,7 @@ from visual_odom.odometry import (
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 parser.add_argument("--scale", choices=SCALE_NAMES, default="gt")
 parser.add_argument("--detector", choices=DETECTOR_NAMES, default="shi-tomasi")
+parser.add_argument("--no-points", dest="points", action="store_false", help="do not show 3D points")
 parser.add_argument("--camera-height", type=float, default=1.65, help="metres above the road (KITTI: 1.65)")
 parser.add_argument("--camera-pitch", type=float, default=0.0, help="downward tilt, radians")
 args = parser.parse_args()
@@ -59,6 +61,8 @@ while True:
             tracks = f"{motion.num_matches} tracks, {motion.num_inliers} inliers"
             print(f"lost track at frame {last} ({tracks}); restarting there")
         lost = motion.got_lost
+        if args.points and motion.motion_estimate_valid:
+            WebGUI.showPoints(odometer.points_m())  # before the pose: the pose paces lockstep
         WebGUI.showEstimatedPose(pose)
         debug = image.copy()
         counts = f"tracks {motion.num_matches}  inliers {motion.num_inliers}"

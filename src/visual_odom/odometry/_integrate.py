@@ -22,6 +22,11 @@ class PoseIntegrator:
     def reset(self) -> None:
         self._keyframe_pose = np.eye(4)
 
+    @property
+    def keyframe_pose(self) -> np.ndarray:
+        """4×4 pose of the keyframe the next motion starts from (camera → camera 0)."""
+        return self._keyframe_pose.copy()
+
     def update(self, motion: MotionEstimate, scale_m: float) -> np.ndarray:
         """The pose at ``motion.frame``; ``scale_m``: length of ``motion.direction`` in metres.
 
@@ -45,14 +50,33 @@ class TrajectoryEstimator:
         self.odometry = odometry
         self.scale = scale
         self._integrator = PoseIntegrator()
+        self._points = np.empty((0, 3))
+        self._ranges = np.empty(0)
 
     def reset(self) -> None:
         """Start over: the next image is frame 0, at the origin."""
         self.odometry.reset()
         self.scale.reset()
         self._integrator.reset()
+        self._points, self._ranges = np.empty((0, 3)), np.empty(0)
 
     def process(self, image: np.ndarray) -> tuple[MotionEstimate, np.ndarray]:
         """The motion estimate of ``image`` and the 4×4 pose of its camera in camera 0's frame."""
         motion = self.odometry.process(image)
-        return motion, self._integrator.update(motion, self.scale.scale_m(motion))
+        keyframe_pose = self._integrator.keyframe_pose
+        scale_m = self.scale.scale_m(motion)
+        pose = self._integrator.update(motion, scale_m)
+        # The motion's inliers, metric, in the keyframe's camera and then in camera 0's frame.
+        self._points, self._ranges = np.empty((0, 3)), np.empty(0)
+        if motion.motion_estimate_valid and scale_m > 0:
+            local = scale_m * motion.points
+            self._points = local @ keyframe_pose[:3, :3].T + keyframe_pose[:3, 3]
+            self._ranges = np.linalg.norm(local, axis=1)
+        return motion, pose
+
+    def points_m(self, max_range_m: float = 40.0) -> np.ndarray:
+        """N×3 points the last motion triangulated (camera 0's frame, metres, like the poses),
+        those within ``max_range_m`` of the camera that saw them first (farther ones are mostly
+        depth noise); empty when the last frame gave no motion or no scale."""
+        points: np.ndarray = self._points[self._ranges <= max_range_m]
+        return points

@@ -110,9 +110,15 @@ class Polyline:
                     )
                 )
 
+    @property
+    def transform(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """``(scale, wxyz, position)`` the chunks are shown through (display frame)."""
+        return self._transform
+
     def set_transform(self, scale: float, wxyz: np.ndarray, position: np.ndarray) -> None:
         """Show every chunk as ``p -> scale * R(wxyz) p + position`` (display frame)."""
-        self._transform = (float(scale), np.asarray(wxyz, dtype=np.float64), np.asarray(position, dtype=np.float64))
+        rotation, offset = np.asarray(wxyz, dtype=np.float64), np.asarray(position, dtype=np.float64)
+        self._transform = (float(scale), rotation, offset)
         for chunk in self._chunks:
             chunk.scale = self._transform[0]
             chunk.wxyz = self._transform[1]
@@ -166,7 +172,8 @@ class TrajectoryScene:
         self.estimate.update(estimate)
         if gt_pose is not None and self.ground_truth.count:
             position, wxyz = optical_to_display(gt_pose[0]), camera_wxyz_in_display(gt_pose[1])
-            if not (np.array_equal(self._gt_pose.position, position) and np.array_equal(self._gt_pose.wxyz, wxyz)):
+            shown = self._gt_pose
+            if not (np.array_equal(shown.position, position) and np.array_equal(shown.wxyz, wxyz)):
                 self._gt_pose.position, self._gt_pose.wxyz = position, wxyz
             if not self._gt_pose.visible:
                 self._gt_pose.visible = True
@@ -191,7 +198,8 @@ class TrajectoryScene:
         if self._alignment is None:
             return last
         scale, wxyz, position = self._alignment
-        return scale * vtf.SO3(wxyz).apply(last) + position
+        moved: np.ndarray = scale * vtf.SO3(wxyz).apply(last) + position
+        return moved
 
     def set_frustum_aspect(self, aspect: float) -> None:
         """Width over height of the input images, for the ground-truth camera's frustum."""

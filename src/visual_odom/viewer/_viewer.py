@@ -24,12 +24,13 @@ import viser
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from ..bus import topics
-from ..trajectory.metrics import Alignment, umeyama_alignment
-from ..runtime.controls import RuntimeControls
 from ..bus.messages import point_to_stamped, pose_to_stamped
+from ..runtime.controls import RuntimeControls
+from ..trajectory.metrics import Alignment, umeyama_alignment
 from ._controls import MAX_UPLOAD_BYTES, Controls, ask_runtime
 from ._images import JPEG_QUALITY, ImagePanels, placeholder
 from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
+from ._points import PointsLayer
 from ._scene import TrajectoryScene
 from ._trajectories import Pairs, TrajectoryStore
 from ._world import similarity_in_display
@@ -81,7 +82,7 @@ class Viewer:
             raise
         self._images.start()
 
-        self._group = MutuallyExclusiveCallbackGroup()
+        self._group = MutuallyExclusiveCallbackGroup()  # type: ignore[no-untyped-call]  # no annotations
         self._subscriptions = [
             topics.IMAGE_RAW.subscription(
                 node, lambda raw: self._images.offer("input", raw), raw=True, callback_group=self._group
@@ -92,6 +93,7 @@ class Viewer:
             topics.GT_POSE.subscription(node, self._on_ground_truth, callback_group=self._group),
             topics.ESTIMATED_POINT.subscription(node, self._on_estimate, callback_group=self._group),
             topics.LOOP_RATE.subscription(node, self._on_loop_rate, callback_group=self._group),
+            topics.POINTS.subscription(node, self._points.offer, callback_group=self._group),
         ]
         controls.add_console_listener(self._console.add_line)
         self._refresher = threading.Thread(target=self._refresh_loop, name="viewer-refresh", daemon=True)
@@ -102,12 +104,11 @@ class Viewer:
         gui = self._server.gui
         gui.configure_theme(control_width="large", show_logo=False, show_share_button=False)
         with gui.add_folder("Images"):
-            input_image = gui.add_image(
-                placeholder(f"waiting for {topics.IMAGE_RAW.name}"), label="Input", format="jpeg", jpeg_quality=JPEG_QUALITY
-            )
-            debug_image = gui.add_image(
-                placeholder(f"waiting for {topics.IMAGE_DEBUG.name}"), label="Debug", format="jpeg", jpeg_quality=JPEG_QUALITY
-            )
+            quality = JPEG_QUALITY
+            waiting_input = placeholder(f"waiting for {topics.IMAGE_RAW.name}")
+            input_image = gui.add_image(waiting_input, label="Input", format="jpeg", jpeg_quality=quality)
+            waiting_debug = placeholder(f"waiting for {topics.IMAGE_DEBUG.name}")
+            debug_image = gui.add_image(waiting_debug, label="Debug", format="jpeg", jpeg_quality=quality)
         self._images = ImagePanels({"input": input_image, "debug": debug_image})
         tabs = gui.add_tab_group()
         with tabs.add_tab("Status", viser.Icon.GAUGE):
@@ -125,6 +126,7 @@ class Viewer:
                 downloads=self._downloads,
                 max_upload_bytes=max_upload_bytes,
             )
+            self._points = PointsLayer(self._server)
         with tabs.add_tab("Console", viser.Icon.TERMINAL):
             self._console = ConsolePanel(gui)
         self._scene = TrajectoryScene(self._server)
@@ -218,6 +220,7 @@ class Viewer:
         gt = self._store.read_ground_truth(scene.ground_truth.next_read_start())
         est = self._store.read_estimate(scene.estimate.next_read_start())
         scene.update(gt, est, self._store.latest_ground_truth_pose())
+        self._points.refresh(est.generation, scene.estimate.transform)
         size = self._images.size("input")
         if size is not None:
             scene.set_frustum_aspect(size[0] / size[1])

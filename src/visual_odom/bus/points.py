@@ -1,0 +1,85 @@
+"""3D points <-> sensor_msgs/PointCloud2, in one place for the HAL, nodes and the viewer.
+
+A cloud is N×3 positions (float32 on the wire, metres, in the frame of the header; for the
+exercise camera 0's optical frame at frame 0) with optional N×3 RGB colours (uint8), packed
+into one float32 ``rgb`` field the way PCL and RViz read it (``0x00RRGGBB``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sensor_msgs.msg import PointCloud2, PointField
+
+_XYZ = ("x", "y", "z")
+
+
+def as_points(points: object, colors: object = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """N×3 finite float32 positions and N×3 uint8 colours (or None), or a clear ValueError."""
+    xyz = np.asarray(points, dtype=np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"showPoints takes an N×3 array of points, got shape {xyz.shape}")
+    if not np.all(np.isfinite(xyz)):
+        raise ValueError("showPoints got a non-finite coordinate; drop the points at infinity first")
+    if colors is None:
+        return xyz.astype(np.float32), None
+    rgb = np.asarray(colors)
+    if rgb.ndim == 1 and rgb.shape == (3,):
+        rgb = np.broadcast_to(rgb, xyz.shape)
+    integers = np.issubdtype(rgb.dtype, np.integer)
+    if rgb.shape != xyz.shape or not integers or rgb.min(initial=0) < 0 or rgb.max(initial=0) > 255:
+        raise ValueError(
+            f"showPoints colors must be N×3 (or one) RGB of 0-255 integers, got {rgb.dtype} {rgb.shape}"
+        )
+    return xyz.astype(np.float32), rgb.astype(np.uint8)
+
+
+def cloud_message(points: np.ndarray, colors: np.ndarray | None = None) -> PointCloud2:
+    """A PointCloud2 (header left to the caller) of N×3 ``points`` and N×3 uint8 ``colors``."""
+    count = len(points)
+    fields = [
+        PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(_XYZ)
+    ]
+    if colors is None:
+        data = np.ascontiguousarray(points, dtype=np.float32).tobytes()
+    else:
+        fields.append(PointField(name="rgb", offset=12, datatype=PointField.FLOAT32, count=1))
+        packed = np.empty((count, 4), np.float32)
+        packed[:, :3] = points
+        rgb = colors.astype(np.uint32)
+        packed[:, 3] = ((rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]).view(np.float32)
+        data = packed.tobytes()
+    msg = PointCloud2(height=1, width=count, fields=fields, is_bigendian=False, is_dense=True)
+    msg.point_step = 4 * len(fields)
+    msg.row_step = msg.point_step * count
+    msg.data = data
+    return msg
+
+
+def cloud_points(msg: object) -> tuple[np.ndarray, np.ndarray | None]:
+    """N×3 float32 positions and N×3 uint8 colours (None without an ``rgb``/``rgba`` field) of a
+    PointCloud2 with float32 ``x``, ``y``, ``z`` fields, any point step; ValueError otherwise."""
+    fields = {f.name: f for f in msg.fields}  # type: ignore[attr-defined]
+    if not all(name in fields and fields[name].datatype == PointField.FLOAT32 for name in _XYZ):
+        raise ValueError("the PointCloud2 has no float32 x, y, z fields")
+    if msg.is_bigendian:  # type: ignore[attr-defined]
+        raise ValueError("big-endian PointCloud2 is not supported")
+    count = int(msg.width) * int(msg.height)  # type: ignore[attr-defined]
+    step = int(msg.point_step)  # type: ignore[attr-defined]
+    raw = np.frombuffer(bytes(msg.data), np.uint8)  # type: ignore[attr-defined]
+    if count == 0:
+        return np.empty((0, 3), np.float32), None
+    if step <= 0 or len(raw) < count * step:
+        raise ValueError(f"the PointCloud2 holds {len(raw)} bytes, not {count} points of {step}")
+    rows = raw[: count * step].reshape(count, step)
+
+    def column(name: str) -> np.ndarray:
+        offset = int(fields[name].offset)
+        return rows[:, offset : offset + 4].copy().view(np.float32).ravel()
+
+    xyz = np.column_stack([column(name) for name in _XYZ])
+    color_field = next((name for name in ("rgb", "rgba") if name in fields), None)
+    if color_field is None:
+        return xyz, None
+    packed = column(color_field).view(np.uint32)
+    rgb = np.column_stack([(packed >> 16) & 0xFF, (packed >> 8) & 0xFF, packed & 0xFF]).astype(np.uint8)
+    return xyz, rgb

@@ -1,0 +1,72 @@
+"""3D points <-> sensor_msgs/PointCloud2 (bus/points.py), checked on real rclpy messages."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import PointCloud2, PointField
+
+from visual_odom.bus.points import as_points, cloud_message, cloud_points
+
+
+def test_points_and_colours_survive_a_serialized_round_trip() -> None:
+    rng = np.random.default_rng(0)
+    xyz = rng.normal(size=(500, 3)).astype(np.float32)
+    rgb = rng.integers(0, 256, (500, 3)).astype(np.uint8)
+    for colors in (None, rgb):
+        msg = deserialize_message(serialize_message(cloud_message(xyz, colors)), PointCloud2)
+        assert (msg.width, msg.height, msg.point_step) == (500, 1, 12 if colors is None else 16)
+        back, back_rgb = cloud_points(msg)
+        np.testing.assert_array_equal(back, xyz)
+        if colors is None:
+            assert back_rgb is None
+        else:
+            np.testing.assert_array_equal(back_rgb, rgb)
+    assert cloud_points(cloud_message(np.empty((0, 3), np.float32)))[0].shape == (0, 3)
+
+
+def test_a_cloud_with_padding_and_other_fields_is_read_by_field_offsets() -> None:
+    """As PCL writes them: x, y, z, a pad, intensity, rgb at offset 16, 32 bytes a point."""
+    count = 4
+    rows = np.zeros((count, 32), np.uint8)
+    xyz = np.arange(count * 3, dtype=np.float32).reshape(count, 3)
+    rows[:, 0:12] = xyz.view(np.uint8).reshape(count, 12)
+    rows[:, 16:20] = np.full(count, 0x00FF8001, np.uint32).view(np.uint8).reshape(count, 4)
+    fields = [
+        PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate("xyz")
+    ]
+    fields += [
+        PointField(name="rgb", offset=16, datatype=PointField.FLOAT32, count=1),
+        PointField(name="intensity", offset=20, datatype=PointField.FLOAT32, count=1),
+    ]
+    msg = PointCloud2(height=1, width=count, fields=fields, point_step=32, row_step=32 * count)
+    msg.data = rows.tobytes()
+    back, rgb = cloud_points(msg)
+    np.testing.assert_array_equal(back, xyz)
+    assert rgb is not None and rgb.tolist() == [[255, 128, 1]] * count
+
+
+@pytest.mark.parametrize(
+    ("points", "colors", "message"),
+    [
+        (np.zeros((5, 2)), None, "N×3"),
+        ([[0.0, 0.0, np.inf]], None, "non-finite"),
+        (np.zeros((5, 3)), np.zeros((4, 3), np.uint8), "colors"),
+        (np.zeros((5, 3)), np.full((5, 3), 0.5), "colors"),
+        (np.zeros((5, 3)), np.full((5, 3), 300), "colors"),
+    ],
+    ids=["not-3d", "infinite", "colour-count", "float-colours", "colour-range"],
+)
+def test_bad_points_are_refused_with_what_to_do(points: object, colors: object, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        as_points(points, colors)
+
+
+def test_one_colour_is_given_to_every_point_and_a_cloud_without_xyz_is_refused() -> None:
+    _, rgb = as_points(np.zeros((3, 3)), (10, 20, 30))
+    assert rgb is not None and rgb.tolist() == [[10, 20, 30]] * 3
+    msg = cloud_message(np.zeros((3, 3), np.float32))
+    msg.fields = msg.fields[:2]
+    with pytest.raises(ValueError, match="x, y, z"):
+        cloud_points(msg)
