@@ -7,7 +7,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2, PointField
 
-from visual_odom.bus.points import as_points, cloud_message, cloud_points
+from visual_odom.bus.points import as_points, cloud_message, cloud_points, decode_cloud, encode_cloud
 
 
 def test_points_and_colours_survive_a_serialized_round_trip() -> None:
@@ -24,6 +24,22 @@ def test_points_and_colours_survive_a_serialized_round_trip() -> None:
         else:
             np.testing.assert_array_equal(back_rgb, rgb)
     assert cloud_points(cloud_message(np.empty((0, 3), np.float32)))[0].shape == (0, 3)
+
+
+def test_the_raw_cdr_of_the_hal_is_the_message_rclpy_reads() -> None:
+    xyz = np.array([[1.0, 2.0, 3.0], [-4.0, 5.5, 60.0]], np.float32)
+    rgb = np.array([[255, 0, 10], [1, 2, 3]], np.uint8)
+    raw = encode_cloud(xyz, rgb, 1_700_000_000_123_456_789, "world")
+    msg = deserialize_message(raw, PointCloud2)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (
+        1_700_000_000,
+        123_456_789,
+        "world",
+    )
+    back, back_rgb = cloud_points(msg)
+    np.testing.assert_array_equal(back, xyz)
+    assert back_rgb is not None and back_rgb.tolist() == rgb.tolist()
+    np.testing.assert_array_equal(decode_cloud(serialize_message(cloud_message(xyz)))[0], xyz)
 
 
 def test_a_cloud_with_padding_and_other_fields_is_read_by_field_offsets() -> None:

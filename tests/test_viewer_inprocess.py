@@ -131,10 +131,12 @@ class Bus:
         self.gt = topics.GT_POSE.publisher(self.node)
         self.estimate = topics.ESTIMATED_POINT.publisher(self.node)
         self.loop_rate = topics.LOOP_RATE.publisher(self.node)
+        self.points = topics.POINTS.publisher(self.node)
 
     def wait_for_viewer(self, viewer_node: Node) -> None:
         """Both sides matched: a BEST_EFFORT reader drops what comes before it knows the writer."""
-        for publisher in (self.image, self.debug, self.gt, self.estimate, self.loop_rate):
+        publishers = (self.image, self.debug, self.gt, self.estimate, self.loop_rate, self.points)
+        for publisher in publishers:
             wait_for(lambda p=publisher: p.get_subscription_count() >= 1, what=f"a subscriber on {publisher.topic_name}")
         for subscription in viewer_node.subscriptions:
             wait_for(lambda s=subscription: s.get_publisher_count() >= 1, what=f"a publisher on {subscription.topic_name}")

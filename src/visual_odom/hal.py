@@ -28,7 +28,7 @@ from .bus import topics
 from .bus.dds import configure_middleware
 from .bus.images import decode_image, encode_image
 from .bus.messages import pose_message
-from .bus.points import as_points, cloud_message
+from .bus.points import as_points, encode_cloud
 from .bus.truth import TruthBuffer
 from .calibration import intrinsics_from_camera_info
 from .errors import HalError
@@ -197,9 +197,9 @@ class HalClient:
 
     def show_points(self, points: object, colors: object = None) -> None:
         """3D points (N×3, the estimates' frame) with optional RGB colours, stamped with the frame."""
-        msg = cloud_message(*as_points(points, colors))
-        self._stamp(msg.header)
-        self._points_pub.publish(msg)
+        xyz, rgb = as_points(points, colors)
+        if self._points_pub.get_subscription_count():  # nobody draws them (no viewer): skip
+            self._points_pub.publish(encode_cloud(xyz, rgb, self._stamp_ns(), topics.WORLD_FRAME_ID))
 
     def _stamp(self, header: object) -> None:
         header.stamp.sec, header.stamp.nanosec = ns_to_stamp(self._stamp_ns())  # type: ignore[attr-defined]

@@ -3,14 +3,26 @@
 A cloud is N×3 positions (float32 on the wire, metres, in the frame of the header; for the
 exercise camera 0's optical frame at frame 0) with optional N×3 RGB colours (uint8), packed
 into one float32 ``rgb`` field the way PCL and RViz read it (``0x00RRGGBB``).
+
+The HAL and the viewer use raw CDR (``encode_cloud``/``decode_cloud``, by rosbags): rclpy's
+message path took ~1.5 ms for 250 points, a tenth of a lockstep frame. ``cloud_message`` gives
+an rclpy message for a ROS 2-direct node.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from rosbags.serde import SerdeError
 from sensor_msgs.msg import PointCloud2, PointField
 
+from .images import TYPESTORE, header
+
 _XYZ = ("x", "y", "z")
+CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
+_Cloud = TYPESTORE.types[CLOUD_TYPE]
+_Field = TYPESTORE.types["sensor_msgs/msg/PointField"]
 
 
 def as_points(points: object, colors: object = None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -33,26 +45,56 @@ def as_points(points: object, colors: object = None) -> tuple[np.ndarray, np.nda
     return xyz.astype(np.float32), rgb.astype(np.uint8)
 
 
-def cloud_message(points: np.ndarray, colors: np.ndarray | None = None) -> PointCloud2:
-    """A PointCloud2 (header left to the caller) of N×3 ``points`` and N×3 uint8 ``colors``."""
-    count = len(points)
-    fields = [
-        PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(_XYZ)
-    ]
+def _layout(points: np.ndarray, colors: np.ndarray | None) -> tuple[list[str], np.ndarray]:
+    """Field names and the N×(3|4) float32 rows of a cloud (rgb packed into the 4th)."""
     if colors is None:
-        data = np.ascontiguousarray(points, dtype=np.float32).tobytes()
-    else:
-        fields.append(PointField(name="rgb", offset=12, datatype=PointField.FLOAT32, count=1))
-        packed = np.empty((count, 4), np.float32)
-        packed[:, :3] = points
-        rgb = colors.astype(np.uint32)
-        packed[:, 3] = ((rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]).view(np.float32)
-        data = packed.tobytes()
-    msg = PointCloud2(height=1, width=count, fields=fields, is_bigendian=False, is_dense=True)
-    msg.point_step = 4 * len(fields)
-    msg.row_step = msg.point_step * count
-    msg.data = data
+        return list(_XYZ), np.ascontiguousarray(points, dtype=np.float32)
+    rows = np.empty((len(points), 4), np.float32)
+    rows[:, :3] = points
+    rgb = colors.astype(np.uint32)
+    rows[:, 3] = ((rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]).view(np.float32)
+    return [*_XYZ, "rgb"], rows
+
+
+def cloud_message(points: np.ndarray, colors: np.ndarray | None = None) -> PointCloud2:
+    """An rclpy PointCloud2 (header left to the caller) of N×3 ``points``, N×3 uint8 ``colors``."""
+    names, rows = _layout(points, colors)
+    fields = [
+        PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(names)
+    ]
+    msg = PointCloud2(height=1, width=len(rows), fields=fields, is_bigendian=False, is_dense=True)
+    msg.point_step = 4 * len(names)
+    msg.row_step = msg.point_step * len(rows)
+    msg.data = rows.tobytes()
     return msg
+
+
+def encode_cloud(points: np.ndarray, colors: np.ndarray | None, stamp_ns: int, frame_id: str) -> bytes:
+    """Raw CDR ``sensor_msgs/msg/PointCloud2`` of N×3 ``points`` and N×3 uint8 ``colors``."""
+    names, rows = _layout(points, colors)
+    fields = [_Field(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(names)]
+    stamp: Any = header(stamp_ns, frame_id)  # a rosbags Header, typed as object there
+    msg = _Cloud(
+        header=stamp,
+        height=1,
+        width=len(rows),
+        fields=fields,
+        is_bigendian=False,
+        point_step=4 * len(names),
+        row_step=4 * len(names) * len(rows),
+        data=rows.reshape(-1).view(np.uint8),
+        is_dense=True,
+    )
+    return bytes(TYPESTORE.serialize_cdr(msg, CLOUD_TYPE))
+
+
+def decode_cloud(raw: bytes) -> tuple[np.ndarray, np.ndarray | None]:
+    """``cloud_points`` of a raw CDR PointCloud2; ValueError when it is not one."""
+    try:
+        msg = TYPESTORE.deserialize_cdr(raw, CLOUD_TYPE)
+    except (SerdeError, ValueError, IndexError) as err:
+        raise ValueError(f"not a CDR PointCloud2 ({err})") from err
+    return cloud_points(msg)
 
 
 def cloud_points(msg: object) -> tuple[np.ndarray, np.ndarray | None]:

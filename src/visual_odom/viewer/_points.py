@@ -14,7 +14,7 @@ from collections import deque
 import numpy as np
 import viser
 
-from ..bus.points import cloud_points
+from ..bus.points import decode_cloud
 from ._world import optical_to_display
 
 log = logging.getLogger(__name__)
@@ -58,10 +58,10 @@ class PointsLayer:
         """Whether the cloud is drawn now (points kept and the checkbox ticked)."""
         return self._handle is not None and self._handle.visible
 
-    def offer(self, msg: object) -> None:
-        """Keep a PointCloud2's points (display frame); the oldest go beyond ``MAX_POINTS``."""
+    def offer(self, raw: bytes) -> None:
+        """Keep a raw CDR PointCloud2's points (display frame); the oldest go past ``MAX_POINTS``."""
         try:
-            xyz, rgb = cloud_points(msg)
+            xyz, rgb = decode_cloud(raw)
         except ValueError as err:
             if not self._bad_logged:
                 log.error("%s skipped: %s", NAME, err)

@@ -93,7 +93,7 @@ class Viewer:
             topics.GT_POSE.subscription(node, self._on_ground_truth, callback_group=self._group),
             topics.ESTIMATED_POINT.subscription(node, self._on_estimate, callback_group=self._group),
             topics.LOOP_RATE.subscription(node, self._on_loop_rate, callback_group=self._group),
-            topics.POINTS.subscription(node, self._points.offer, callback_group=self._group),
+            topics.POINTS.subscription(node, self._points.offer, raw=True, callback_group=self._group),
         ]
         controls.add_console_listener(self._console.add_line)
         self._refresher = threading.Thread(target=self._refresh_loop, name="viewer-refresh", daemon=True)
