@@ -27,6 +27,7 @@ from .bus import topics
 from .bus.dds import configure_middleware
 from .bus.images import decode_image, encode_image
 from .bus.messages import pose_message
+from .bus.points import as_points, encode_cloud
 from .bus.truth import TruthBuffer
 from .calibration import intrinsics_from_camera_info
 from .errors import HalError
@@ -80,6 +81,7 @@ class HalClient:
         self._point_pub = topics.ESTIMATED_POINT.publisher(node)
         self._pose_pub = topics.ESTIMATED_POSE.publisher(node)
         self._debug_pub = topics.IMAGE_DEBUG.publisher(node)
+        self._points_pub = topics.POINTS.publisher(node)
         self._rate_pub = topics.LOOP_RATE.publisher(node)
         self._processing_pub = topics.PROCESSING_TIME.publisher(node)
         self._returned_at: float | None = None
@@ -193,7 +195,13 @@ class HalClient:
         msg = PoseStamped(pose=pose_message(matrix))
         self._stamp(msg.header)
         self._pose_pub.publish(msg)
-        self.show_estimated_point([float(v) for v in matrix[:3, 3]])
+        self.show_estimated_point(matrix[:3, 3].tolist())
+
+    def show_points(self, points: object, colors: object = None) -> None:
+        """3D points (N×3, the estimates' frame) with optional RGB colours, stamped with the frame."""
+        xyz, rgb = as_points(points, colors)
+        if self._points_pub.get_subscription_count():  # nobody draws them (no viewer): skip
+            self._points_pub.publish(encode_cloud(xyz, rgb, self._stamp_ns(), topics.WORLD_FRAME_ID))
 
     def _stamp(self, header: object) -> None:
         header.stamp.sec, header.stamp.nanosec = ns_to_stamp(self._stamp_ns())  # type: ignore[attr-defined]
@@ -282,7 +290,7 @@ _client_lock = threading.Lock()
 
 def client() -> HalClient:
     """The process's HAL client, created on first use (so importing the HAL only inits rclpy)."""
-    global _client
+    global _client  # noqa: PLW0603  (one lazily created client per process, under the lock)
     with _client_lock:
         if _client is None:
             _client = HalClient()
