@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import atexit
 import math
+import os
 import threading
 import time
 from collections.abc import Sequence
@@ -21,6 +22,7 @@ from rclpy.context import Context
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.subscription import Subscription
 from std_msgs.msg import Float32
 
 from .bus import topics
@@ -36,6 +38,16 @@ _GT_WAIT_S = 0.2
 _CAMERA_INFO_WAIT_S = 5.0
 _POLL_WAIT_S = 0.001
 _DELIVERY_WAIT_S = 2.0
+_MATCH_WAIT_S = 5.0
+
+HAL_NODE_NAME = "webgui_hal"
+
+stopped_by_runtime = False
+"""Set by the student process's SIGTERM handler (``runtime/student_main.py``): nothing to deliver."""
+
+LOCKSTEP_ENV = "VISUAL_ODOM_LOCKSTEP"
+"""Set to ``1`` by the runtime for a student process it paces in lockstep (``eval``, ``grade``,
+``run --lockstep``): ``Frequency.tick`` then ends its sleep as soon as the next frame is there."""
 
 
 class _SharedDefaultContext(Context):
@@ -64,7 +76,7 @@ class HalClient:
         """After ``init_rclpy`` (importing the HAL), which configured the middleware."""
         self._context = Context()
         rclpy.init(context=self._context)
-        self._node = rclpy.create_node("webgui_hal", context=self._context)
+        self._node = rclpy.create_node(HAL_NODE_NAME, context=self._context)
         self._lock = threading.Condition()
         self._newest_raw: bytes | None = None
         self._received = 0
@@ -73,9 +85,13 @@ class HalClient:
         self._ground_truth = TruthBuffer()
         self._camera_matrix: np.ndarray | None = None
         node = self._node
-        topics.IMAGE_RAW.subscription(node, self._on_image, raw=True)
-        topics.GT_POSE.subscription(node, self._on_pose)
-        topics.CAMERA_INFO.subscription(node, self._on_camera_info)
+        inputs = [
+            topics.IMAGE_RAW.subscription(node, self._on_image, raw=True),
+            topics.GT_POSE.subscription(node, self._on_pose),
+            topics.CAMERA_INFO.subscription(node, self._on_camera_info),
+        ]
+        if os.environ.get(LOCKSTEP_ENV) == "1":
+            self._wait_for_inputs_matched(inputs)
         self._point_pub = topics.ESTIMATED_POINT.publisher(node)
         self._pose_pub = topics.ESTIMATED_POSE.publisher(node)
         self._debug_pub = topics.IMAGE_DEBUG.publisher(node)
@@ -89,12 +105,27 @@ class HalClient:
         self._spin_thread.start()
         atexit.register(self.close)
 
+    def _wait_for_inputs_matched(self, inputs: list[Subscription]) -> None:
+        """Lockstep's half of a handshake: our readers match the runtime's writers (the image's
+        and every one the graph shows on our input topics) before our writers exist; the runtime
+        sends the first frame once it matched our estimate writer. A BEST_EFFORT reader that has
+        not matched yet drops what comes: without this, 6 of 8 evals lost frame 0's ground truth
+        (and fell back to unit scale) when the runtime did not wait out a 1 s settle."""
+        deadline = time.monotonic() + _MATCH_WAIT_S
+        image = inputs[0]
+        while time.monotonic() < deadline:
+            if image.get_publisher_count() >= 1 and all(
+                s.get_publisher_count() >= self._node.count_publishers(s.topic_name) for s in inputs
+            ):
+                return
+            time.sleep(0.005)  # rclpy offers no event for a matched publisher
+
     def close(self) -> None:
         """Deliver what was published, then stop spinning before the interpreter tears rclpy
         down under the spinning thread. A student file that ends right after its last
         estimate must not lose it."""
         try:
-            for publisher in (self._point_pub, self._pose_pub, self._processing_pub):
+            for publisher in () if stopped_by_runtime else (self._point_pub, self._pose_pub, self._processing_pub):
                 publisher.wait_for_all_acked(Duration(seconds=_DELIVERY_WAIT_S))
         except RCLError:  # a signal (Ctrl-C, SIGTERM) shut the context down: nothing to deliver
             pass
@@ -144,6 +175,11 @@ class HalClient:
                 self._returned_at = time.perf_counter()
             self._returned_index, self._returned_stamp_ns = index, stamp_ns
         return image
+
+    def wait_for_new_frame(self, timeout_s: float) -> None:
+        """Until a frame arrives that getImage() has not returned yet, or ``timeout_s``."""
+        with self._lock:
+            self._lock.wait_for(lambda: self._received - 1 != self._returned_index, timeout=timeout_s)
 
     def frame_index(self) -> int:
         return self._returned_index
@@ -252,11 +288,17 @@ def as_point(point: object) -> tuple[float, float, float]:
 
 
 class LoopTimer:
-    """``Frequency.tick``: sleep out the rest of the period and measure the real loop rate."""
+    """``Frequency.tick``: sleep out the rest of the period and measure the real loop rate.
+
+    In lockstep the sleep ends early when the next frame arrives: the runtime holds each frame
+    until the last one's estimate, so a 50 Hz loop (the exercise's default) would otherwise set
+    the pace. Measured on 300 KITTI frames: 19.8 ms per frame with the full sleep, against the
+    8.4 ms the reference takes (6.3 s of a 7.7 s eval)."""
 
     def __init__(self) -> None:
         self._last: float | None = None
         self._rate_hz = 0.0
+        self._lockstep = os.environ.get(LOCKSTEP_ENV) == "1"
 
     def tick(self, ideal_rate: float) -> float:
         if ideal_rate <= 0:
@@ -264,7 +306,9 @@ class LoopTimer:
         now = time.perf_counter()
         if self._last is not None:
             remaining = 1.0 / ideal_rate - (now - self._last)
-            if remaining > 0:
+            if remaining > 0 and self._lockstep:
+                client().wait_for_new_frame(remaining)
+            elif remaining > 0:
                 time.sleep(remaining)
             now = time.perf_counter()
             instant = 1.0 / max(now - self._last, 1e-6)

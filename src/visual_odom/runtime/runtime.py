@@ -23,6 +23,7 @@ from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..bus.dds import configure_middleware
 from ..bus.images import encode_image
 from ..bus.messages import point_to_stamped, pose_to_stamped
+from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import SourceStatus, StudentStatus
@@ -90,6 +91,7 @@ class Runtime:
         self._calib = calib
         self._bridge = bridge
         self._lockstep_timeout_s = lockstep_timeout_s
+        self._lockstep = lockstep
         self._console_listeners: list[Callable[[str], None]] = []
         self._sources: dict[str, FrameSource] = {}
         self._passthrough: dict[str, object] = {}
@@ -97,15 +99,18 @@ class Runtime:
         self._intrinsics: CameraIntrinsics | None = None
         self._image_pub = topics.IMAGE_RAW.publisher(self.node)
         self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node)
-        topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
+        self._estimate_sub = topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
         topics.ESTIMATED_POSE.subscription(self.node, self._on_estimated_pose)
         topics.PROCESSING_TIME.subscription(self.node, lambda msg: self.recorder.add_processing_time(msg.data))
         if source is None:
             source = open_source(live=True, node=self.node)
         self._add_source(source)
         self.playback = Playback(source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None)
+        student_env = {LOCKSTEP_ENV: "1"} if lockstep else {}
         self.student = (
-            StudentProcess(student_path, self._console_line, self._student_exited, student_args) if student_path else None
+            StudentProcess(student_path, self._console_line, self._student_exited, student_args, student_env)
+            if student_path
+            else None
         )
         self._spin_thread = threading.Thread(target=self.executor.spin, name="runtime-executor", daemon=True)
 
@@ -127,7 +132,20 @@ class Runtime:
             time.sleep(0.02)  # rclpy offers no event for a new subscriber
         # Our writers have matched the student's readers; give the readers the same moment to
         # match our writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
-        time.sleep(DISCOVERY_SETTLE_S)
+        # In lockstep the HAL tells us when: its estimate writer appears once its readers matched
+        # ours (hal.py). That handshake took 3–30 ms in place of the 1 s settle, which was
+        # 1.0 s of a 5.6 s eval of 300 frames (bench/eval.py).
+        settled = time.monotonic() + DISCOVERY_SETTLE_S
+        while self._lockstep and time.monotonic() < settled:
+            if self._hal_writer_matched():
+                return
+            time.sleep(0.005)
+        time.sleep(max(0.0, settled - time.monotonic()))
+
+    def _hal_writer_matched(self) -> bool:
+        """A HAL's estimate writer is in the graph and our reader has matched it."""
+        writers = self.node.get_publishers_info_by_topic(topics.ESTIMATED_POINT.name)
+        return any(w.node_name == HAL_NODE_NAME for w in writers) and self._estimate_sub.get_publisher_count() >= len(writers)
 
     def _student_listens(self) -> bool:
         """Some other node (not ours: the viewer shares it) subscribes to an input topic, and

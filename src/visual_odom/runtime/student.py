@@ -41,10 +41,13 @@ class StudentProcess:
         on_line: Callable[[str], None],
         on_exit: Callable[[int], None] | None = None,
         args: tuple[str, ...] = (),
+        env: dict[str, str] | None = None,
     ) -> None:
         self.path = path
         self.args = args
         """Command-line arguments the file sees in ``sys.argv[1:]``."""
+        self.env = dict(env or {})
+        """Set in its environment on top of ours (which it inherits)."""
         self._on_line = on_line
         self._on_exit = on_exit
         self._process: subprocess.Popen[str] | None = None
@@ -61,6 +64,7 @@ class StudentProcess:
             self._process = subprocess.Popen(
                 [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path), *self.args],
                 cwd=self.path.parent,
+                env={**os.environ, **self.env},
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,

@@ -11,11 +11,21 @@ from pathlib import Path
 from ..bus.dds import exit_process
 
 
+def _stopped_by_runtime(signum: int, frame: object) -> None:
+    """SIGTERM: the runtime is done with us; the HAL need not wait for its last estimates to
+    be acknowledged. That wait raced rclpy's own SIGTERM shut-down and ran out its 2 s in 2 of
+    6 stops measured, which was most of an eval's shut-down."""
+    hal = sys.modules.get("visual_odom.hal")  # only if the student's file imported the HAL
+    if hal is not None:
+        hal.stopped_by_runtime = True
+    sys.exit(0)
+
+
 def main() -> int:
     path = Path(sys.argv[1])
     sys.argv = [str(path), *sys.argv[2:]]
     sys.path.insert(0, str(path.parent))
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    signal.signal(signal.SIGTERM, _stopped_by_runtime)
     try:
         runpy.run_path(str(path), run_name="__main__")
     except KeyboardInterrupt:
