@@ -13,7 +13,9 @@ from . import commands
 from .bus.dds import exit_process
 from .bundled import REFERENCE
 from .errors import VisualOdomError
+from .evaluation.grade import DEFAULT_TIMEOUT_S
 from .odometry import SCALE_NAMES
+from .runtime.runtime import LOCKSTEP_TIMEOUT_S
 
 
 def _add_source_options(parser: argparse.ArgumentParser, *, required: bool) -> None:
@@ -72,11 +74,30 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="run a solution (default: the reference) in lockstep on a bag and score it")
     p.add_argument("bag", type=Path)
     p.add_argument("--solution", type=Path, help="HAL or ROS 2-direct file (default: the bundled reference.py)")
-    p.add_argument("--scale", choices=SCALE_NAMES, default="gt", help="passed to the solution as --scale")
+    p.add_argument("--scale", choices=SCALE_NAMES,
+                   help="passed to a solution that has a --scale option (default there: gt)")
     p.add_argument("--calib", type=Path)
     p.add_argument("--frames", type=int, help="only the first N frames")
     p.add_argument("--json", type=Path, dest="json_out", help="write the metrics here")
-    p.add_argument("--out", type=Path, help="write trajectories (TUM, KITTI) and report.png here")
+    p.add_argument("--out", type=Path, help="write trajectories (TUM, KITTI) and report.png/.svg here")
+    p.add_argument("--frame-timeout", type=float, default=LOCKSTEP_TIMEOUT_S, metavar="S",
+                   help=f"lockstep's wait for each frame's estimate (default {LOCKSTEP_TIMEOUT_S:g} s)")
+    p.add_argument("--record-json", type=Path, help=argparse.SUPPRESS)  # what grade reads of a run
+
+    p = sub.add_parser("grade", help="run every solution on every bag as eval does, in parallel, and rank them")
+    p.add_argument("solutions", type=Path, nargs="+", metavar="SOLUTION",
+                   help="a .py file, or a student's folder with exercise.py inside")
+    p.add_argument("--bag", type=Path, nargs="+", required=True, action="extend", dest="bags", metavar="BAG")
+    p.add_argument("--scale", choices=SCALE_NAMES, help="passed to the solutions that have a --scale option")
+    p.add_argument("--calib", type=Path)
+    p.add_argument("--frames", type=int, help="only the first N frames of each bag")
+    p.add_argument("--jobs", type=int, help="runs at a time (default: one per core)")
+    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
+                   help=f"a run still going after S seconds is stopped (default {DEFAULT_TIMEOUT_S:g})")
+    p.add_argument("--frame-timeout", type=float, default=LOCKSTEP_TIMEOUT_S, metavar="S",
+                   help=f"lockstep's wait for each frame's estimate (default {LOCKSTEP_TIMEOUT_S:g} s)")
+    p.add_argument("--out", type=Path, default=Path("grade-results"),
+                   help="results.csv, results.json, index.html and runs/ (default ./grade-results)")
 
     sub.add_parser(
         "odometer", help="the reference odometry as a ROS 2 node (like viso2_ros mono_odometer); see its --help"
@@ -117,6 +138,13 @@ def dispatch(args: argparse.Namespace, student_args: tuple[str, ...] = ()) -> in
             frames=args.frames,
             json_out=args.json_out,
             out=args.out,
+            frame_timeout_s=args.frame_timeout,
+            record_out=args.record_json,
+        )
+    if args.command == "grade":
+        return commands.grade(
+            args.solutions, args.bags, scale=args.scale, calib=args.calib, frames=args.frames, jobs=args.jobs,
+            timeout_s=args.timeout, frame_timeout_s=args.frame_timeout, out=args.out,
         )
     if args.command == "demo":
         return commands.demo(gui=not args.no_gui, host=args.host, port=args.port)

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import time
+from collections import deque
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from collections.abc import Sequence
 from typing import NamedTuple
 
 import rclpy
@@ -15,13 +17,19 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from .bundled import DEMO_SEQUENCE, REFERENCE
 from .evaluation import scoring as evaluation
+from .evaluation import grade as grading
+from .evaluation.grade import RunRecord
+from .evaluation.leaderboard import format_leaderboard, write_results
+from .evaluation.report import ReportTitle
+from .evaluation.solutions import resolve_solutions, solution_options
 from .bus import topics
 from .bagtools import format_info, kitti_to_bag
 from .bus.dds import configure_middleware
 from .calibration import load_calibration
 from .errors import VisualOdomError
 from .odometer import PROG, OdometerNode, parameter_overrides_from
-from .runtime.runtime import Runtime
+from .progress import Progress
+from .runtime.runtime import LOCKSTEP_TIMEOUT_S, Runtime
 from .runtime.student import check_student_file
 from .sources import FrameSource, open_source
 
@@ -118,13 +126,14 @@ def run(
     return code
 
 
-def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
-    """Until the input ends (serving a viewer: until Ctrl-C, its normal end, exit 0).
-    130 when a headless run is interrupted."""
+def _serve_until_done(runtime: Runtime, keep_serving: bool, give_up: Callable[[], bool] | None = None) -> int:
+    """Until the input ends (serving a viewer: until Ctrl-C, its normal end, exit 0), or until
+    ``give_up()`` says so (checked every half second). 130 when a headless run is interrupted."""
     try:
         runtime.start()
         while not runtime.playback.finished.wait(timeout=0.5):
-            pass
+            if give_up is not None and give_up():
+                return 0
         if runtime.playback.error is not None and not keep_serving:
             raise runtime.playback.error  # the viewer keeps serving: another source can be picked
         runtime.wait_for_estimate_of_last_frame(END_OF_INPUT_GRACE_S)
@@ -147,22 +156,41 @@ def evaluate(
     bag: Path,
     *,
     solution: Path = REFERENCE,
-    scale: str = "gt",
+    scale: str | None = None,
     calib: Path | None = None,
     frames: int | None = None,
     json_out: Path | None = None,
     out: Path | None = None,
+    frame_timeout_s: float = LOCKSTEP_TIMEOUT_S,
+    record_out: Path | None = None,
 ) -> int:
-    """Run a solution in lockstep on a bag, headless, and score its trajectory."""
+    """Run a solution in lockstep on a bag, headless, and score its trajectory.
+
+    ``scale`` reaches a solution that declares ``--scale`` (``gt`` by default); ``record_out``
+    gets what ``grade`` needs of the run (``evaluation.grade.RunRecord``)."""
     student_path = check_student_file(solution)
+    options = solution_options(student_path, scale)
+    if options.ignored_scale:
+        log.warning("%s has no --scale option: --scale %s is not passed, it uses its own", student_path.name, scale)
     intrinsics = load_calibration(calib) if calib is not None else None
     source = open_source(bag=bag, max_frames=frames)
     if not source.has_ground_truth:
         raise VisualOdomError(f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)")
-    runtime = Runtime(source, calib=intrinsics, lockstep=True, student_path=student_path, student_args=("--scale", scale))
+    runtime = Runtime(
+        source, calib=intrinsics, lockstep=True, student_path=student_path, student_args=options.args,
+        lockstep_timeout_s=frame_timeout_s,
+    )
+    output: deque[str] = deque(maxlen=50)
+    runtime.add_console_listener(output.append)
+
+    def published_nothing() -> bool:
+        """A frame waited out its timeout and no estimate ever came: waiting for the others is no use."""
+        return runtime.recorder.lockstep_timeouts > 0 and not runtime.recorder.estimates
+
     started = time.monotonic()
     try:
-        code = _serve_until_done(runtime, keep_serving=False)
+        with Progress("eval", source.frame_count, "frames", poll=lambda: runtime.playback.frames_emitted):
+            code = _serve_until_done(runtime, keep_serving=False, give_up=published_nothing)
     finally:
         wall_s = time.monotonic() - started
         runtime.close()
@@ -177,15 +205,102 @@ def evaluate(
         time_per_frame_ms=runtime.recorder.time_per_frame_ms(),
         wall_s=wall_s,
     )
-    print(f"{solution.name} --scale {scale} on {bag}:")
+    print(f"{student_path.name} (scale: {options.scale}) on {bag}:")
     print(evaluation.format_table(values))
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(values, indent=2) + "\n")
     if out is not None:
-        evaluation.write_report(out, estimated, truth)
-    if runtime.student_status().state == "crashed":
+        title = ReportTitle(student_path.name, Path(bag).name, options.scale)
+        evaluation.write_report(out, estimated, truth, values, title, with_orientation=with_orientation)
+    status = runtime.student_status()
+    if record_out is not None:
+        published = list(runtime.recorder.published_at)
+        record = RunRecord(
+            metrics=values,
+            devkit=evaluation.devkit_metrics(estimated, truth, with_orientation=with_orientation),
+            scale=options.scale,
+            student_state=status.state,
+            exit_code=status.exit_code,
+            first_missing_frame=next((i for i, s in enumerate(published) if s not in runtime.recorder.estimates), None),
+            last_output_line=next((line for line in reversed(output) if line.strip() and not line.startswith("[")), None),
+            gave_up=published_nothing(),
+        )
+        record_out.parent.mkdir(parents=True, exist_ok=True)
+        record_out.write_text(json.dumps(record._asdict(), indent=2) + "\n")
+    if published_nothing():
+        log.warning("%s published no estimate (the first frame waited %g s): nothing to score", student_path.name,
+                    frame_timeout_s)
         return 1
+    if status.state == "crashed":
+        return 1
+    return 0
+
+
+def grade(
+    solutions: Sequence[Path],
+    bags: Sequence[Path],
+    *,
+    scale: str | None = None,
+    calib: Path | None = None,
+    frames: int | None = None,
+    jobs: int | None = None,
+    timeout_s: float = grading.DEFAULT_TIMEOUT_S,
+    frame_timeout_s: float = LOCKSTEP_TIMEOUT_S,
+    out: Path = Path("grade-results"),
+) -> int:
+    """Every solution on every bag, as ``eval`` runs them, ``jobs`` at a time (default: one per
+    core); a leaderboard, ``results.csv``/``results.json`` and ``index.html`` in ``out``."""
+    resolved = resolve_solutions(list(solutions))
+    if not bags:
+        raise VisualOdomError("give at least one --bag BAG")
+    if calib is not None:
+        load_calibration(calib)  # a bad file is one error now, not one per run
+    bag_names: list[str] = []
+    frame_counts: list[int] = []
+    for bag in bags:
+        source = open_source(bag=bag, max_frames=frames)
+        if not source.has_ground_truth:
+            raise VisualOdomError(f"{bag} has no {topics.GT_POSE.name}: grading needs ground truth")
+        frame_counts.append(source.frame_count or 0)
+        name = Path(bag).resolve().name
+        bag_names.append(name if name not in bag_names else f"{name}-{len(bag_names) + 1}")
+    all_jobs = [
+        grading.Job(solution, Path(bag).resolve(), bag_name, count, out / "runs" / solution.name / bag_name)
+        for solution in resolved
+        for bag, bag_name, count in zip(bags, bag_names, frame_counts, strict=True)
+    ]
+    eval_args = [*(("--scale", scale) if scale else ()), *(("--calib", str(calib)) if calib else ()),
+                 *(("--frames", str(frames)) if frames else ()), "--frame-timeout", str(frame_timeout_s)]
+    parallel = jobs if jobs is not None else (os.cpu_count() or 1)
+    if parallel < 1:
+        raise VisualOdomError(f"--jobs takes a positive number, not {parallel}")
+    configure_middleware()  # the domain probes use rclpy in this process
+    runner = grading.Runner(eval_args, timeout_s, out.resolve())
+    done: list[dict[str, object]] = []
+
+    def running() -> str:
+        now = [f"{job.solution.name}/{job.bag_name} {k}/{job.frames}" for job, k in list(runner.frames_done.items())]
+        return ("running: " + ", ".join(now)) if now else ""
+
+    log.info("grading %d solutions on %d bags: %d runs, %d at a time; results in %s",
+             len(resolved), len(bags), len(all_jobs), parallel, out)
+    with Progress("grade", len(all_jobs), "runs", poll=lambda: len(done), describe=running, interval_s=0.5) as bar:
+
+        def finished(job: grading.Job, row: dict[str, object]) -> None:
+            done.append(row)
+            if not bar.terminal:
+                log.info("%s on %s: %s", job.solution.name, job.bag_name, row["status"])
+
+        try:
+            rows = grading.run_jobs(all_jobs, runner, parallel, finished)
+        except KeyboardInterrupt:
+            log.info("interrupted: every run stopped, %d of %d were done", len(done), len(all_jobs))
+            raise
+    rows.sort(key=grading.sort_key)
+    print(format_leaderboard(rows))
+    written = write_results(out, rows, title=f"visual-odom grade: {len(resolved)} solutions on {', '.join(bag_names)}")
+    print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
 

@@ -1,8 +1,9 @@
 """Scoring a run: the metrics of an estimate against the ground truth, and the report files.
 
 ``score`` is a pure function of the paired trajectories (camera 0's optical frame at frame 0,
-x right, y down, z forward, metres) and the run's timings; ``write_report`` puts both
-trajectories (TUM and KITTI) and a PNG (top view and error over frames) in a folder.
+x right, y down, z forward, metres) and the run's timings; ``devkit_metrics`` adds the KITTI
+devkit's t_rel/r_rel over its own 100–800 m segments; ``write_report`` puts both trajectories
+(TUM and KITTI) and the matplotlib report (``report.py``: PNG and SVG) in a folder.
 """
 
 from __future__ import annotations
@@ -11,12 +12,12 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..trajectory import metrics
 from ..trajectory.files import pose_of, write_kitti, write_tum
 from ..types import StampedPose
+from .report import ReportTitle, report_figure, write_figures
 
 METRIC_KEYS = (
     "frames_total",
@@ -85,37 +86,51 @@ def format_table(values: dict[str, float | int | None]) -> str:
     return "\n".join(rows)
 
 
-def write_report(out_dir: Path, estimated: Sequence[StampedPose], truth: Sequence[StampedPose]) -> None:
-    """``estimated.tum``/``groundtruth.tum``, ``estimated.kitti``/``groundtruth.kitti`` and ``report.png``."""
+KITTI_DEVKIT_SEGMENTS_M: tuple[float, ...] = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
+"""The KITTI odometry devkit's segment lengths (its t_rel and r_rel)."""
+
+DEVKIT_KEYS = ("t_rel_pct", "r_rel_deg_per_100m", "devkit_segments")
+
+
+def devkit_metrics(
+    estimated: Sequence[StampedPose], truth: Sequence[StampedPose], *, with_orientation: bool
+) -> dict[str, float | str | None]:
+    """The devkit's t_rel (%) and r_rel (deg/100 m) over the 100–800 m segments that fit in the
+    drive, and which lengths those were (or why there are none)."""
+    est, ref = trajectory(estimated, with_orientation), trajectory(truth, True)
+    path = metrics.path_length_m(ref) if len(ref) >= 2 else 0.0
+    segments = metrics.segment_errors(est, ref, KITTI_DEVKIT_SEGMENTS_M) if len(ref) >= 3 else []
+    if not segments:
+        return {
+            "t_rel_pct": None,
+            "r_rel_deg_per_100m": None,
+            "devkit_segments": f"none: the drive ({path:.0f} m) is shorter than the devkit's 100 m segments",
+        }
+    lengths = sorted({s.length_m for s in segments})
+    t_rel = 100.0 * float(np.mean([s.translation_m / s.length_m for s in segments]))
+    r_rel = 100.0 * float(np.degrees(np.mean([s.rotation_rad / s.length_m for s in segments])))
+    return {
+        "t_rel_pct": t_rel,
+        "r_rel_deg_per_100m": r_rel if math.isfinite(r_rel) else None,
+        "devkit_segments": f"{len(segments)} of {', '.join(f'{v:g}' for v in lengths)} m"
+        + ("" if len(lengths) == len(KITTI_DEVKIT_SEGMENTS_M) else f" (the drive is {path:.0f} m)"),
+    }
+
+
+def write_report(
+    out_dir: Path,
+    estimated: Sequence[StampedPose],
+    truth: Sequence[StampedPose],
+    values: dict[str, float | int | None],
+    title: ReportTitle,
+    *,
+    with_orientation: bool = False,
+) -> None:
+    """``estimated.tum``/``groundtruth.tum``, ``estimated.kitti``/``groundtruth.kitti``, and
+    ``report.png``/``report.svg`` (whose legends quote ``values``)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     for name, positions in (("estimated", estimated), ("groundtruth", truth)):
         write_tum(out_dir / f"{name}.tum", positions)
         write_kitti(out_dir / f"{name}.kitti", trajectory(positions, with_orientation=True))
-    cv2.imwrite(str(out_dir / "report.png"), report_image(estimated, truth))
-
-
-def report_image(estimated: Sequence[StampedPose], truth: Sequence[StampedPose]) -> np.ndarray:
-    """Top view (x right, z up the page) of both trajectories and the position error per frame."""
-    est = np.array([p.xyz for p in estimated], dtype=np.float64).reshape(-1, 3)
-    ref = np.array([p.xyz for p in truth], dtype=np.float64).reshape(-1, 3)
-    canvas = np.full((600, 1200, 3), 255, np.uint8)
-    cv2.putText(canvas, "top view: ground truth (green), estimate (red)", (20, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1)
-    cv2.putText(canvas, "position error per frame (m)", (620, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1)
-    if len(ref):
-        both = np.vstack([est[:, [0, 2]], ref[:, [0, 2]]])
-        low, high = both.min(axis=0), both.max(axis=0)
-        span = float(max(high[0] - low[0], high[1] - low[1], 1e-6))
-
-        def to_pixels(xz: np.ndarray) -> np.ndarray:
-            scaled = (xz - low) / span * 500
-            return np.stack([50 + scaled[:, 0], 560 - scaled[:, 1]], axis=1).astype(np.int32)
-
-        cv2.polylines(canvas, [to_pixels(ref[:, [0, 2]])], False, (0, 160, 0), 2)
-        cv2.polylines(canvas, [to_pixels(est[:, [0, 2]])], False, (0, 0, 220), 2)
-        errors = np.linalg.norm(est - ref, axis=1)
-        top = float(max(errors.max(), 1e-6))
-        xs = 620 + np.arange(len(errors)) * 540 / max(len(errors) - 1, 1)
-        ys = 560 - errors / top * 500
-        cv2.polylines(canvas, [np.stack([xs, ys], axis=1).astype(np.int32)], False, (0, 0, 220), 2)
-        cv2.putText(canvas, f"max {top:.2f} m", (620, 55), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
-    return canvas
+    figure = report_figure(estimated, truth, values, title, with_orientation=with_orientation)
+    write_figures(figure, out_dir)
