@@ -34,6 +34,10 @@ def _median(values: list[float]) -> float:
     return statistics.median(values) if values else float("nan")
 
 
+def _list(values: list[float]) -> str:
+    return ", ".join(f"{v:.2f}" for v in values)
+
+
 def breakdown(bag: Path) -> None:
     """Part 1: the steps of ``commands.evaluate``, timed one by one in this process."""
     t0 = time.monotonic()
@@ -67,19 +71,28 @@ def breakdown(bag: Path) -> None:
     sent = sorted(recorder.published_at.items())
     out_times = [t for _, t in sent]
     in_times = [recorder.estimated_at.get(stamp) for stamp, _ in sent]
-    turnaround = [(arrived - out) * 1e3 for out, arrived in zip(out_times, in_times) if arrived is not None]
-    gaps = [(nxt - arrived) * 1e3 for arrived, nxt in zip(in_times, out_times[1:]) if arrived is not None]
+    pairs = list(zip(out_times, in_times, strict=True))
+    turnaround = [(arrived - out) * 1e3 for out, arrived in pairs if arrived is not None]
+    following = zip(in_times, out_times[1:], strict=False)
+    gaps = [(nxt - arrived) * 1e3 for arrived, nxt in following if arrived is not None]
     processing = list(recorder.processing_ms)
     runtime.close()
     closed = time.monotonic()
     estimated, truth, with_orientation = recorder.paired()
     values = scoring.score(
-        estimated, truth, with_orientation=with_orientation, frames_total=len(sent),
-        time_per_frame_ms=processing, wall_s=ended - spawned,
+        estimated,
+        truth,
+        with_orientation=with_orientation,
+        frames_total=len(sent),
+        time_per_frame_ms=processing,
+        wall_s=ended - spawned,
     )
     scored = time.monotonic()
     frames = len(sent)
-    print(f"breakdown, one eval of the reference --scale gt on {bag} ({frames} frames, {len(estimated)} estimated)")
+    print(
+        f"breakdown, one eval of the reference --scale gt on {bag} "
+        f"({frames} frames, {len(estimated)} estimated)"
+    )
     rows = [
         ("import visual_odom (runtime, scoring)", imported - t0),
         ("open the bag, build the runtime", built - imported),
@@ -112,7 +125,10 @@ def command(bag: Path, repeat: int, env: dict[str, str]) -> None:
             started = time.monotonic()
             result = subprocess.run(
                 [sys.executable, "-m", "visual_odom.cli", "eval", str(bag), "--json", str(json_out)],
-                capture_output=True, text=True, env=env, check=False,
+                capture_output=True,
+                text=True,
+                env=env,
+                check=False,
             )
             totals.append(time.monotonic() - started)
             if result.returncode != 0:
@@ -123,10 +139,16 @@ def command(bag: Path, repeat: int, env: dict[str, str]) -> None:
             frames = values["frames_total"]
     vo_s = _median(vo_ms) * frames / 1e3
     print(f"visual-odom eval BAG, {repeat} runs, medians ({frames} frames):")
-    print(f"  command, start to exit       {_median(totals):6.2f} s  (runs: {', '.join(f'{t:.2f}' for t in totals)})")
-    print(f"  printed wall_s               {_median(walls):6.2f} s  (runs: {', '.join(f'{t:.2f}' for t in walls)})")
+    print(
+        f"  command, start to exit       {_median(totals):6.2f} s  (runs: {_list(totals)})"
+    )
+    print(
+        f"  printed wall_s               {_median(walls):6.2f} s  (runs: {_list(walls)})"
+    )
     print(f"  VO time (median ms × frames) {vo_s:6.2f} s  ({_median(vo_ms):.2f} ms/frame)")
-    print(f"  target wall_s ≤ VO + 2 s = {vo_s + 2:.2f} s: {'met' if _median(walls) <= vo_s + 2 else 'NOT met'}")
+    print(
+        f"  target wall_s ≤ VO + 2 s = {vo_s + 2:.2f} s: {'met' if _median(walls) <= vo_s + 2 else 'NOT met'}"
+    )
 
 
 def grade_throughput(bag: Path, copies: int, repeat: int, env: dict[str, str]) -> None:
@@ -145,22 +167,42 @@ def grade_throughput(bag: Path, copies: int, repeat: int, env: dict[str, str]) -
             for jobs in (1, 2):
                 started = time.monotonic()
                 result = subprocess.run(
-                    [sys.executable, "-m", "visual_odom.cli", "grade", *solutions, "--bag", str(bag),
-                     "--jobs", str(jobs), "--out", str(Path(tmp) / f"out{jobs}")],
-                    capture_output=True, text=True, env=env, check=False,
+                    [
+                        sys.executable,
+                        "-m",
+                        "visual_odom.cli",
+                        "grade",
+                        *solutions,
+                        "--bag",
+                        str(bag),
+                        "--jobs",
+                        str(jobs),
+                        "--out",
+                        str(Path(tmp) / f"out{jobs}"),
+                    ],
+                    capture_output=True,
+                    text=True,
+                    env=env,
+                    check=False,
                 )
                 seconds[jobs].append(time.monotonic() - started)
                 if result.returncode != 0:
                     raise SystemExit(f"grade failed:\n{result.stdout}{result.stderr}")
     one, two = _median(seconds[1]), _median(seconds[2])
     print(f"visual-odom grade, {copies} copies of the reference on {bag}, {repeat} runs each, medians:")
-    print(f"  --jobs 1  {one:6.2f} s  ({copies / one:.3f} runs/s; runs: {', '.join(f'{t:.1f}' for t in seconds[1])})")
-    print(f"  --jobs 2  {two:6.2f} s  ({copies / two:.3f} runs/s; runs: {', '.join(f'{t:.1f}' for t in seconds[2])})")
+    print(
+        f"  --jobs 1  {one:6.2f} s  ({copies / one:.3f} runs/s; runs: {_list(seconds[1])})"
+    )
+    print(
+        f"  --jobs 2  {two:6.2f} s  ({copies / two:.3f} runs/s; runs: {_list(seconds[2])})"
+    )
     print(f"  throughput ratio 2 jobs / 1 job: {one / two:.2f}  (on {os.cpu_count()} cores, shared)")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA if DEFAULT_DATA.is_dir() else FIXTURE)
     parser.add_argument("--frames", type=int, help="convert only the first N frames")
     parser.add_argument("--repeat", type=int, default=3)

@@ -10,8 +10,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import commands
-from .bus.dds import exit_process
 from .bundled import REFERENCE
+from .bus.dds import exit_process
 from .errors import VisualOdomError
 from .evaluation.grade import DEFAULT_TIMEOUT_S
 from .odometry import SCALE_NAMES
@@ -31,13 +31,17 @@ def _add_source_options(parser: argparse.ArgumentParser, *, required: bool) -> N
 
 def _add_viewer_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="viewer address (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=8080, help="viewer port, or the next free one (default 8080)")
+    parser.add_argument(
+        "--port", type=int, default=8080, help="viewer port, or the next free one (default 8080)"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="visual-odom",
-        description="Runtime, web viewer, bag tools and reference solution of the Visual 3D Odometry exercise.",
+        description=(
+            "Runtime, web viewer, bag tools and reference solution of the Visual 3D Odometry exercise."
+        ),
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -71,9 +75,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_source_options(p, required=True)
     _add_viewer_options(p)
 
-    p = sub.add_parser("eval", help="run a solution (default: the reference) in lockstep on a bag and score it")
+    p = sub.add_parser(
+        "eval", help="run a solution (default: the reference) in lockstep on a bag and score it"
+    )
     p.add_argument("bag", type=Path)
-    p.add_argument("--solution", type=Path, help="HAL or ROS 2-direct file (default: the bundled reference.py)")
+    p.add_argument(
+        "--solution", type=Path, help="HAL or ROS 2-direct file (default: the bundled reference.py)"
+    )
     p.add_argument("--scale", choices=SCALE_NAMES,
                    help="passed to a solution that has a --scale option (default there: gt)")
     p.add_argument("--calib", type=Path)
@@ -84,7 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"lockstep's wait for each frame's estimate (default {LOCKSTEP_TIMEOUT_S:g} s)")
     p.add_argument("--record-json", type=Path, help=argparse.SUPPRESS)  # what grade reads of a run
 
-    p = sub.add_parser("grade", help="run every solution on every bag as eval does, in parallel, and rank them")
+    p = sub.add_parser(
+        "grade", help="run every solution on every bag as eval does, in parallel, and rank them"
+    )
     p.add_argument("solutions", type=Path, nargs="+", metavar="SOLUTION",
                    help="a .py file, or a student's folder with exercise.py inside")
     p.add_argument("--bag", type=Path, nargs="+", required=True, action="extend", dest="bags", metavar="BAG")
@@ -100,10 +110,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="results.csv, results.json, index.html and runs/ (default ./grade-results)")
 
     sub.add_parser(
-        "odometer", help="the reference odometry as a ROS 2 node (like viso2_ros mono_odometer); see its --help"
+        "odometer",
+        help="the reference odometry as a ROS 2 node (like viso2_ros mono_odometer); see its --help",
     )
 
-    p = sub.add_parser("demo", help="the reference solution on the bundled KITTI frames, in the viewer (make demo)")
+    p = sub.add_parser(
+        "demo", help="the reference solution on the bundled KITTI frames, in the viewer (make demo)"
+    )
     p.add_argument("--no-gui", action="store_true", help="headless: score it in lockstep instead")
     _add_viewer_options(p)
     return parser
@@ -111,7 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _source_options(args: argparse.Namespace) -> commands.SourceOptions:
     return commands.SourceOptions(
-        bag=args.bag, video=args.video, live=args.live, calib=args.calib, rate=args.rate, loop=args.loop, fps=args.fps
+        bag=args.bag, video=args.video, live=args.live, calib=args.calib, rate=args.rate, loop=args.loop,
+        fps=args.fps,
     )
 
 

@@ -15,18 +15,18 @@ import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+from .bagtools import format_info, kitti_to_bag
 from .bundled import DEMO_SEQUENCE, REFERENCE
-from .evaluation import scoring as evaluation
+from .bus import topics
+from .bus.dds import configure_middleware
+from .calibration import load_calibration
+from .errors import VisualOdomError
 from .evaluation import grade as grading
+from .evaluation import scoring as evaluation
 from .evaluation.grade import RunRecord
 from .evaluation.leaderboard import format_leaderboard, write_results
 from .evaluation.report import ReportTitle
 from .evaluation.solutions import resolve_solutions, solution_options
-from .bus import topics
-from .bagtools import format_info, kitti_to_bag
-from .bus.dds import configure_middleware
-from .calibration import load_calibration
-from .errors import VisualOdomError
 from .odometer import PROG, OdometerNode, parameter_overrides_from
 from .progress import Progress
 from .runtime.runtime import LOCKSTEP_TIMEOUT_S, Runtime
@@ -57,7 +57,10 @@ def info(bag: Path) -> int:
 
 
 def kitti2bag(seq_dir: Path, out_bag: Path, frames: int | None = None) -> int:
-    written = kitti_to_bag(seq_dir, out_bag, frames=frames)
+    with Progress("kitti2bag", frames, "frames") as bar:
+        written = kitti_to_bag(
+            seq_dir, out_bag, frames=frames, progress=lambda done, total: bar.update(done, total=total)
+        )
     print(f"wrote {written}")
     print(format_info(written))
     return 0
@@ -171,11 +174,15 @@ def evaluate(
     student_path = check_student_file(solution)
     options = solution_options(student_path, scale)
     if options.ignored_scale:
-        log.warning("%s has no --scale option: --scale %s is not passed, it uses its own", student_path.name, scale)
+        log.warning(
+            "%s has no --scale option: --scale %s is not passed, it uses its own", student_path.name, scale
+        )
     intrinsics = load_calibration(calib) if calib is not None else None
     source = open_source(bag=bag, max_frames=frames)
     if not source.has_ground_truth:
-        raise VisualOdomError(f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)")
+        raise VisualOdomError(
+            f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)"
+        )
     runtime = Runtime(
         source, calib=intrinsics, lockstep=True, student_path=student_path, student_args=options.args,
         lockstep_timeout_s=frame_timeout_s,
@@ -216,21 +223,27 @@ def evaluate(
     status = runtime.student_status()
     if record_out is not None:
         published = list(runtime.recorder.published_at)
+        estimates = runtime.recorder.estimates
+        student_lines = [line for line in output if line.strip() and not line.startswith("[")]
         record = RunRecord(
             metrics=values,
             devkit=evaluation.devkit_metrics(estimated, truth, with_orientation=with_orientation),
             scale=options.scale,
             student_state=status.state,
             exit_code=status.exit_code,
-            first_missing_frame=next((i for i, s in enumerate(published) if s not in runtime.recorder.estimates), None),
-            last_output_line=next((line for line in reversed(output) if line.strip() and not line.startswith("[")), None),
+            first_missing_frame=next((i for i, s in enumerate(published) if s not in estimates), None),
+            last_output_line=student_lines[-1] if student_lines else None,
             gave_up=published_nothing(),
+            domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0),
         )
         record_out.parent.mkdir(parents=True, exist_ok=True)
         record_out.write_text(json.dumps(record._asdict(), indent=2) + "\n")
     if published_nothing():
-        log.warning("%s published no estimate (the first frame waited %g s): nothing to score", student_path.name,
-                    frame_timeout_s)
+        log.warning(
+            "%s published no estimate (the first frame waited %g s): nothing to score",
+            student_path.name,
+            frame_timeout_s,
+        )
         return 1
     if status.state == "crashed":
         return 1
@@ -280,12 +293,14 @@ def grade(
     done: list[dict[str, object]] = []
 
     def running() -> str:
-        now = [f"{job.solution.name}/{job.bag_name} {k}/{job.frames}" for job, k in list(runner.frames_done.items())]
+        runs = list(runner.frames_done.items())
+        now = [f"{job.solution.name}/{job.bag_name} {k}/{job.frames}" for job, k in runs]
         return ("running: " + ", ".join(now)) if now else ""
 
     log.info("grading %d solutions on %d bags: %d runs, %d at a time; results in %s",
              len(resolved), len(bags), len(all_jobs), parallel, out)
-    with Progress("grade", len(all_jobs), "runs", poll=lambda: len(done), describe=running, interval_s=0.5) as bar:
+    bar = Progress("grade", len(all_jobs), "runs", poll=lambda: len(done), describe=running, interval_s=0.5)
+    with bar:
 
         def finished(job: grading.Job, row: dict[str, object]) -> None:
             done.append(row)
@@ -299,7 +314,8 @@ def grade(
             raise
     rows.sort(key=grading.sort_key)
     print(format_leaderboard(rows))
-    written = write_results(out, rows, title=f"visual-odom grade: {len(resolved)} solutions on {', '.join(bag_names)}")
+    title = f"visual-odom grade: {len(resolved)} solutions on {', '.join(bag_names)}"
+    written = write_results(out, rows, title=title)
     print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 

@@ -8,6 +8,7 @@ so student code that calls ``rclpy.init()``/``rclpy.shutdown()`` itself does not
 from __future__ import annotations
 
 import atexit
+import contextlib
 import math
 import os
 import threading
@@ -18,20 +19,20 @@ import numpy as np
 import rclpy
 import rclpy.utilities
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rclpy.context import Context
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.subscription import Subscription
 from std_msgs.msg import Float32
 
 from .bus import topics
-from .calibration import intrinsics_from_camera_info
 from .bus.dds import configure_middleware
-from .errors import HalError
 from .bus.images import decode_image, encode_image
 from .bus.messages import pose_message
 from .bus.truth import TruthBuffer
+from .calibration import intrinsics_from_camera_info
+from .errors import HalError
 from .types import ns_to_stamp
 
 _GT_WAIT_S = 0.2
@@ -125,7 +126,8 @@ class HalClient:
         down under the spinning thread. A student file that ends right after its last
         estimate must not lose it."""
         try:
-            for publisher in () if stopped_by_runtime else (self._point_pub, self._pose_pub, self._processing_pub):
+            estimates = (self._point_pub, self._pose_pub, self._processing_pub)
+            for publisher in () if stopped_by_runtime else estimates:
                 publisher.wait_for_all_acked(Duration(seconds=_DELIVERY_WAIT_S))
         except RCLError:  # a signal (Ctrl-C, SIGTERM) shut the context down: nothing to deliver
             pass
@@ -137,10 +139,8 @@ class HalClient:
             context.destroy()  # frees the DDS participant and its shared-memory segment
 
     def _spin(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # context shut down at interpreter exit
             self._executor.spin()
-        except Exception:  # context shut down at interpreter exit
-            pass
 
     # --- bus callbacks: store, never compute
     def _on_image(self, raw: bytes) -> None:
@@ -254,7 +254,9 @@ def as_display_image(image: object) -> np.ndarray:
         converted = image
     elif np.issubdtype(image.dtype, np.floating):
         if not np.all(np.isfinite(image)) or image.min() < 0.0 or image.max() > 1.0:
-            raise ValueError("showImage takes float images with values in [0, 1]; scale yours or convert to uint8")
+            raise ValueError(
+                "showImage takes float images with values in [0, 1]; scale yours or convert to uint8"
+            )
         converted = (image * 255.0 + 0.5).astype(np.uint8)
     else:
         raise TypeError(f"showImage takes uint8 or float images in [0, 1], got dtype {image.dtype}")
@@ -323,7 +325,7 @@ _client_lock = threading.Lock()
 
 def client() -> HalClient:
     """The process's HAL client, created on first use (so importing the HAL only inits rclpy)."""
-    global _client
+    global _client  # noqa: PLW0603 (one client per process, made on first use)
     with _client_lock:
         if _client is None:
             _client = HalClient()

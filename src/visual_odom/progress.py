@@ -90,9 +90,13 @@ class Progress:
             detail = self._describe() if self._describe is not None else None
             self.update(self._poll() if self._poll is not None else self._done, detail)
 
-    def update(self, done: int, detail: str | None = None) -> None:
+    def update(self, done: int, detail: str | None = None, total: int | None = None) -> None:
         with self._lock:
             self._done = done
+            if total is not None and total != self.total:
+                self.total = total
+                if self._rich is not None:
+                    self._rich.update(self._task, total=total)  # type: ignore[attr-defined]
             if detail is not None:
                 self._detail = detail
             if self._rich is not None:
@@ -108,8 +112,11 @@ class Progress:
     def _line(self) -> None:
         percent = 100 * self._done // self.total if self.total else 0
         extra = f"; {self._detail}" if self._detail else ""
-        print(f"[visual-odom] {self.label}: {self._done}/{self.total} {self.unit} ({percent} %){extra}",
-              file=self._stream, flush=True)
+        print(
+            f"[visual-odom] {self.label}: {self._done}/{self.total} {self.unit} ({percent} %){extra}",
+            file=self._stream,
+            flush=True,
+        )
 
     def __exit__(
         self, kind: type[BaseException] | None, error: BaseException | None, tb: TracebackType | None

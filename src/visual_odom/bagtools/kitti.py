@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import shutil
 import sqlite3
+from collections.abc import Callable
 from contextlib import closing
 from io import StringIO
 from pathlib import Path
@@ -45,9 +46,9 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from ruamel.yaml import YAML
 
 from ..bus import topics
+from ..bus.images import TYPESTORE, encode_image, header
 from ..calibration import read_kitti_projection
 from ..errors import BagError, CalibrationError, KittiError
-from ..bus.images import TYPESTORE, encode_image, header
 from ..geometry import quat_xyzw_from_rotation
 from .reader import bag_qos
 
@@ -175,8 +176,14 @@ def _rewrite_as_humble(bag: Path) -> None:
         )
 
 
-def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = None) -> Path:
-    """Convert a KITTI odometry sequence (its first ``frames`` frames, if given) into a bag.
+def kitti_to_bag(
+    seq_dir: str | Path,
+    out_bag: str | Path,
+    frames: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Convert a KITTI odometry sequence (its first ``frames`` frames, if given) into a bag;
+    ``progress(done, total)`` is called after each frame.
 
     Returns the bag folder ``out_bag``, which must not exist yet; on an error nothing is left
     behind. ``frames`` beyond the sequence's length converts the whole sequence.
@@ -189,7 +196,7 @@ def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = 
     images, times, poses, p0 = _read_sequence(seq)
     count = len(images) if frames is None else min(frames, len(images))
     try:
-        _write_bag(out, images[:count], times[:count], poses[:count], p0)
+        _write_bag(out, images[:count], times[:count], poses[:count], p0, progress=progress)
         _rewrite_as_humble(out)
     except (WriterError, OSError, sqlite3.Error) as err:
         shutil.rmtree(out, ignore_errors=True)
@@ -201,7 +208,13 @@ def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = 
 
 
 def _write_bag(
-    out: Path, images: list[Path], times: np.ndarray, poses: np.ndarray, p0: np.ndarray
+    out: Path,
+    images: list[Path],
+    times: np.ndarray,
+    poses: np.ndarray,
+    p0: np.ndarray,
+    *,
+    progress: Callable[[int, int], None] | None = None,
 ) -> None:
     with Writer(out, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
 
@@ -216,7 +229,7 @@ def _write_bag(
         info_conn = connect(topics.KITTI_CAMERA_INFO, topics.RELIABLE_10)
         image_conn = connect(topics.KITTI_IMAGE, topics.RELIABLE_10)
         pose_conn = connect(topics.GT_POSE, topics.BEST_EFFORT_10)
-        for png, t, pose in zip(images, times, poses, strict=True):
+        for done, (png, t, pose) in enumerate(zip(images, times, poses, strict=True), 1):
             stamp_ns = round(float(t) * 1e9)
             image = _read_png(png)
             height, width = image.shape
@@ -225,3 +238,5 @@ def _write_bag(
                 image_conn, stamp_ns, encode_image(image, stamp_ns, topics.CAMERA_FRAME_ID)
             )
             writer.write(pose_conn, stamp_ns, _pose(pose, stamp_ns))
+            if progress is not None:
+                progress(done, len(images))

@@ -15,11 +15,11 @@ import fcntl
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
 import threading
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, NamedTuple
@@ -32,14 +32,21 @@ from .solutions import Solution
 DOMAIN_IDS = range(1, 102)
 """Domain IDs ROS 2 maps to UDP ports without clashing with Linux's ephemeral ports."""
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "visual-odom-domains"
-DOMAIN_PROBE_S = 0.3
-"""How long a probe listens for other participants' nodes before taking a domain."""
+PARTICIPANTS_CHECKED = 32
+"""Participants per domain whose discovery port ``domain_in_use`` tries."""
 STOP_GRACE_S = 15.0
 """After SIGTERM, how long a run may take to stop its student before it is killed."""
 DEFAULT_TIMEOUT_S = 300.0
 
-RUN_FILES = ("report.png", "report.svg", "estimated.tum", "groundtruth.tum", "estimated.kitti", "groundtruth.kitti",
-             "output.log")
+RUN_FILES = (
+    "report.png",
+    "report.svg",
+    "estimated.tum",
+    "groundtruth.tum",
+    "estimated.kitti",
+    "groundtruth.kitti",
+    "output.log",
+)
 """What a run's folder may hold, as the HTML links them."""
 
 
@@ -58,6 +65,8 @@ class RunRecord(NamedTuple):
     """The student's last line of output (for a crash: the exception's last line)."""
     gave_up: bool
     """No estimate ever came, and eval stopped waiting."""
+    domain_id: int
+    """The ROS_DOMAIN_ID the run had."""
 
 
 class Job(NamedTuple):
@@ -100,17 +109,22 @@ def status_of(record: RunRecord | None, outcome: Outcome, frames_total: int, tim
     return "ok"
 
 
-COLUMNS = ("solution", "bag", "status", *METRIC_KEYS, *DEVKIT_KEYS, "scale", "run")
+COLUMNS = ("solution", "bag", "status", *METRIC_KEYS, *DEVKIT_KEYS, "scale", "domain_id", "run")
 """The columns of ``results.csv`` and of the HTML table, in order."""
 
 
-def row_of(job: Job, record: RunRecord | None, outcome: Outcome, timeout_s: float, out: Path) -> dict[str, object]:
+def row_of(
+    job: Job, record: RunRecord | None, outcome: Outcome, timeout_s: float, out: Path
+) -> dict[str, object]:
     row: dict[str, object] = {key: None for key in COLUMNS}
-    row.update(solution=job.solution.name, bag=job.bag_name, status=status_of(record, outcome, job.frames, timeout_s))
+    row.update(
+        solution=job.solution.name, bag=job.bag_name, status=status_of(record, outcome, job.frames, timeout_s)
+    )
     if record is not None:
         row.update(record.metrics)
         row.update(record.devkit)
         row["scale"] = record.scale
+        row["domain_id"] = record.domain_id
     row["run"] = job.run_dir.relative_to(out).as_posix()
     return row
 
@@ -118,60 +132,56 @@ def row_of(job: Job, record: RunRecord | None, outcome: Outcome, timeout_s: floa
 def sort_key(row: dict[str, object]) -> tuple[int, float, str, str]:
     """Leaderboard order: runs that ended ``ok`` first, then by ATE Sim(3); then names."""
     ate = row.get("ate_sim3_rmse_m")
-    return (0 if row["status"] == "ok" else 1, float(ate) if isinstance(ate, (int, float)) else float("inf"),
-            str(row["solution"]), str(row["bag"]))
+    return (
+        0 if row["status"] == "ok" else 1,
+        float(ate) if isinstance(ate, (int, float)) else float("inf"),
+        str(row["solution"]),
+        str(row["bag"]),
+    )
 
 
 # --- domains
-def _foreign_nodes(domain: int) -> list[str]:
-    """Names of the nodes a fresh participant on ``domain`` discovers within the probe time."""
-    import rclpy
-    from rclpy.context import Context
-
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    try:
-        node = rclpy.create_node("visual_odom_grade_probe", context=context)
-        deadline = time.monotonic() + DOMAIN_PROBE_S
-        names: list[str] = []
-        while time.monotonic() < deadline and not names:
-            names = [n for n in node.get_node_names() if n != node.get_name()]
-            time.sleep(0.02)  # rclpy offers no event for a discovered participant
-        node.destroy_node()  # type: ignore[no-untyped-call]
-        return names
-    finally:
-        context.try_shutdown()
-        context.destroy()
+def domain_in_use(domain: int) -> bool:
+    """Some DDS participant is on ``domain`` on this host: one of the unicast discovery ports
+    that ROS 2's port mapping gives its first participants (7410 + 250·domain + 2·k) is bound.
+    Instant and certain, where listening for other nodes took 0.005–3 s (the 3 s when a
+    discovery announcement was missed), so a short listen let a busy domain through."""
+    for participant in range(PARTICIPANTS_CHECKED):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            try:
+                probe.bind(("0.0.0.0", 7410 + 250 * domain + 2 * participant))
+            except OSError:
+                return True
+    return False
 
 
 class DomainLease:
     """A ROS_DOMAIN_ID held by a lock file until ``release``; none that another grader holds, that
-    this process uses, or where a probe finds anyone's nodes."""
-
-    _lock = threading.Lock()
+    this process uses, or that any participant on this host is on."""
 
     def __init__(self, exclude: Sequence[int] = ()) -> None:
         DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
         own = os.environ.get("ROS_DOMAIN_ID", "0")
         excluded = {*exclude, int(own) if own.isdigit() else 0}
         start = os.getpid() % len(DOMAIN_IDS)  # graders started together try different ones first
-        with DomainLease._lock:  # rclpy's init is not for several threads at once
-            for offset in range(len(DOMAIN_IDS)):
-                domain = DOMAIN_IDS[(start + offset) % len(DOMAIN_IDS)]
-                if domain in excluded:
-                    continue
-                handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "a")  # noqa: SIM115 (held until release)
-                try:
-                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                except OSError:
-                    handle.close()
-                    continue
-                if _foreign_nodes(domain):
-                    handle.close()
-                    continue
-                self.domain, self._handle = domain, handle
-                return
-        raise VisualOdomError("no free ROS_DOMAIN_ID (1–101) for a run: stop other ROS 2 sessions or use fewer --jobs")
+        for offset in range(len(DOMAIN_IDS)):
+            domain = DOMAIN_IDS[(start + offset) % len(DOMAIN_IDS)]
+            if domain in excluded:
+                continue
+            handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "a")  # noqa: SIM115 (held until release)
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                handle.close()
+                continue
+            if domain_in_use(domain):
+                handle.close()
+                continue
+            self.domain, self._handle = domain, handle
+            return
+        raise VisualOdomError(
+            "no free ROS_DOMAIN_ID (1–101) for a run: stop other ROS 2 sessions or use fewer --jobs"
+        )
 
     def release(self) -> None:
         self._handle.close()
@@ -213,9 +223,20 @@ class Runner:
 
     def _run_child(self, job: Job, domain: int, record_path: Path) -> Outcome:
         command = [
-            sys.executable, "-m", "visual_odom.cli", "eval", str(job.bag), "--solution", str(job.solution.path),
-            *self._eval_args, "--json", str(job.run_dir / "metrics.json"), "--out", str(job.run_dir),
-            "--record-json", str(record_path),
+            sys.executable,
+            "-m",
+            "visual_odom.cli",
+            "eval",
+            str(job.bag),
+            "--solution",
+            str(job.solution.path),
+            *self._eval_args,
+            "--json",
+            str(job.run_dir / "metrics.json"),
+            "--out",
+            str(job.run_dir),
+            "--record-json",
+            str(record_path),
         ]
         env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
         env.pop("COLUMNS", None)
@@ -226,13 +247,18 @@ class Runner:
                 if self.stopping.is_set():
                     raise KeyboardInterrupt
                 child = subprocess.Popen(
-                    command, stdin=subprocess.DEVNULL, stdout=log_file, stderr=subprocess.PIPE, env=env,
+                    command,
+                    stdin=subprocess.DEVNULL,
+                    stdout=log_file,
+                    stderr=subprocess.PIPE,
+                    env=env,
                     start_new_session=True,  # signals reach it from us only: Ctrl-C is ours to hand on
                     preexec_fn=_end_with_parent,  # noqa: PLW1509 (prctl only)
                 )
                 self._children[child.pid] = child
-            reader = threading.Thread(target=self._read_stderr, args=(child.stderr, job, log_file, error_line),
-                                      daemon=True)
+            reader = threading.Thread(
+                target=self._read_stderr, args=(child.stderr, job, log_file, error_line), daemon=True
+            )
             reader.start()
             timed_out = False
             try:
@@ -248,7 +274,9 @@ class Runner:
         frames_done = self.frames_done.pop(job, 0)
         return Outcome(child.returncode, timed_out, frames_done, error_line[-1] if error_line else None)
 
-    def _read_stderr(self, stream: IO[bytes] | None, job: Job, log_file: IO[bytes], error_line: list[str]) -> None:
+    def _read_stderr(
+        self, stream: IO[bytes] | None, job: Job, log_file: IO[bytes], error_line: list[str]
+    ) -> None:
         assert stream is not None
         for raw in stream:
             log_file.write(raw)
@@ -312,7 +340,9 @@ def run_jobs(
                 rows.append(row)
                 on_done(job, row)
 
-    threads = [threading.Thread(target=worker, name=f"grade-{k}", daemon=True) for k in range(max(1, parallel))]
+    threads = [
+        threading.Thread(target=worker, name=f"grade-{k}", daemon=True) for k in range(max(1, parallel))
+    ]
     for thread in threads:
         thread.start()
     try:

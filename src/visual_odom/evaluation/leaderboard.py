@@ -14,10 +14,19 @@ from pathlib import Path
 from .grade import COLUMNS, RUN_FILES
 
 TABLE_COLUMNS = (
-    ("solution", "solution"), ("bag", "bag"), ("status", "status"), ("ate_sim3_rmse_m", "ATE Sim(3) m"),
-    ("ate_se3_rmse_m", "ATE SE(3) m"), ("scale_ratio", "scale"), ("rpe_trans_pct", "RPE %"),
-    ("rpe_rot_deg_per_100m", "RPE °/100m"), ("t_rel_pct", "t_rel %"), ("r_rel_deg_per_100m", "r_rel °/100m"),
-    ("frames_estimated", "frames"), ("vo_ms_per_frame_median", "ms/frame"), ("wall_s", "wall s"),
+    ("solution", "solution"),
+    ("bag", "bag"),
+    ("status", "status"),
+    ("ate_sim3_rmse_m", "ATE Sim(3) m"),
+    ("ate_se3_rmse_m", "ATE SE(3) m"),
+    ("scale_ratio", "scale"),
+    ("rpe_trans_pct", "RPE %"),
+    ("rpe_rot_deg_per_100m", "RPE °/100m"),
+    ("t_rel_pct", "t_rel %"),
+    ("r_rel_deg_per_100m", "r_rel °/100m"),
+    ("frames_estimated", "frames"),
+    ("vo_ms_per_frame_median", "ms/frame"),
+    ("wall_s", "wall s"),
 )
 """What the terminal shows (key, header); the files have every column."""
 
@@ -33,7 +42,9 @@ def _text(value: object) -> str:
 def format_leaderboard(rows: Sequence[dict[str, object]]) -> str:
     """The rows (in the order given) as a fixed-width table with a rank column."""
     header = ["#", *(title for _, title in TABLE_COLUMNS)]
-    body = [[str(rank), *(_text(row.get(key)) for key, _ in TABLE_COLUMNS)] for rank, row in enumerate(rows, 1)]
+    body = [
+        [str(rank), *(_text(row.get(key)) for key, _ in TABLE_COLUMNS)] for rank, row in enumerate(rows, 1)
+    ]
     status = header.index("status")
     for line in body:
         if len(line[status]) > 60:
@@ -42,7 +53,10 @@ def format_leaderboard(rows: Sequence[dict[str, object]]) -> str:
     text_columns = {0, 1, 2, 3}  # rank, names and status align left
     lines = []
     for line in [header, *body]:
-        cells = [c.ljust(w) if i in text_columns else c.rjust(w) for i, (c, w) in enumerate(zip(line, widths, strict=True))]
+        cells = [
+            c.ljust(w) if i in text_columns else c.rjust(w)
+            for i, (c, w) in enumerate(zip(line, widths, strict=True))
+        ]
         lines.append("  ".join(cells).rstrip())
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
@@ -115,14 +129,21 @@ def results_html(out: Path, rows: Sequence[dict[str, object]], *, title: str) ->
         present = [name for name in RUN_FILES if (out / run / name).is_file()]
         links = " ".join(f'<a href="{html.escape(run)}/{name}">{name}</a>' for name in present)
         if "report.png" in present:
-            links = f'<a href="{html.escape(run)}/report.png"><img src="{html.escape(run)}/report.png" alt="report"></a> ' + links
+            links = (
+                f'<a href="{html.escape(run)}/report.png">'
+                f'<img src="{html.escape(run)}/report.png" alt="report"></a> '
+                + links
+            )
         cells.append(f'<td data-value="{html.escape(run)}">{links}</td>')
         css = "" if row.get("status") == "ok" else ' class="bad"'
         lines.append(f"<tr{css}>{''.join(cells)}</tr>")
     return (
         "<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
         f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>\n"
-        f"<h1>{html.escape(title)}</h1>\n<p>Click a column's header to sort by it (again: the other way).</p>\n"
-        f"<table id=results><thead><tr>{head}</tr></thead><tbody>\n" + "\n".join(lines) + "\n</tbody></table>\n"
+        f"<h1>{html.escape(title)}</h1>\n"
+        "<p>Click a column's header to sort by it (again: the other way).</p>\n"
+        f"<table id=results><thead><tr>{head}</tr></thead><tbody>\n"
+        + "\n".join(lines)
+        + "\n</tbody></table>\n"
         f"<script>{_SCRIPT}</script>\n</body></html>\n"
     )

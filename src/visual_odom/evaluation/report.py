@@ -15,12 +15,12 @@ import matplotlib
 
 matplotlib.use("Agg")  # before pyplot: files only, never a window
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
 
-from ..trajectory import metrics  # noqa: E402
-from ..types import StampedPose  # noqa: E402
+from ..trajectory import metrics
+from ..types import StampedPose
 
 ESTIMATE_COLOUR = "tab:red"
 TRUTH_COLOUR = "tab:green"
@@ -58,7 +58,11 @@ def report_figure(
     ref = np.array([p.xyz for p in truth], dtype=np.float64).reshape(-1, 3)
     figure = plt.figure(figsize=(15, 9.5), layout="constrained")
     grid = figure.add_gridspec(2, 2, width_ratios=(1.1, 1.0))
-    top, error, segments = figure.add_subplot(grid[:, 0]), figure.add_subplot(grid[0, 1]), figure.add_subplot(grid[1, 1])
+    top, error, segments = (
+        figure.add_subplot(grid[:, 0]),
+        figure.add_subplot(grid[0, 1]),
+        figure.add_subplot(grid[1, 1]),
+    )
     figure.suptitle(title.text(), fontsize=13)
     _top_view(top, est, ref)
     _error_against_distance(error, est, ref, values)
@@ -94,16 +98,29 @@ def _error_against_distance(
         return
     distance = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ref, axis=0), axis=1))])
     raw = np.linalg.norm(est - ref, axis=1)
-    ax.plot(distance, raw, color="tab:gray", lw=1.2,
-            label=f"raw, as published (RMSE {np.sqrt(np.mean(raw**2)):.3f} m, max {raw.max():.3f} m)")
-    for with_scale, key, colour in ((False, "ate_se3_rmse_m", "tab:blue"), (True, "ate_sim3_rmse_m", ESTIMATE_COLOUR)):
+    ax.plot(
+        distance,
+        raw,
+        color="tab:gray",
+        lw=1.2,
+        label=f"raw, as published (RMSE {np.sqrt(np.mean(raw**2)):.3f} m, max {raw.max():.3f} m)",
+    )
+    for with_scale, key, colour in (
+        (False, "ate_se3_rmse_m", "tab:blue"),
+        (True, "ate_sim3_rmse_m", ESTIMATE_COLOUR),
+    ):
         try:
             aligned = metrics.umeyama_alignment(est, ref, with_scale=with_scale).apply(est)
         except ValueError:
             continue
         name = "Sim(3)" if with_scale else "SE(3)"
-        ax.plot(distance, np.linalg.norm(aligned - ref, axis=1), color=colour, lw=1.5,
-                label=f"{name}-aligned: {key} {_fmt(values.get(key), ' m')}")
+        ax.plot(
+            distance,
+            np.linalg.norm(aligned - ref, axis=1),
+            color=colour,
+            lw=1.5,
+            label=f"{name}-aligned: {key} {_fmt(values.get(key), ' m')}",
+        )
     ax.set_xlim(left=0)
     ax.set_ylim(bottom=0)
     ax.legend(loc="upper left", fontsize=9)
@@ -129,18 +146,34 @@ def _segments(
         ref_xyz = metrics.positions_of(ref)
         distance = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ref_xyz, axis=0), axis=1))])
     if not segments:
-        ax.text(0.5, 0.5, f"no segment: the drive is shorter than {min(metrics.KITTI_SHORT_SEGMENTS_M):g} m",
-                ha="center", transform=ax.transAxes)
+        ax.text(
+            0.5,
+            0.5,
+            f"no segment: the drive is shorter than {min(metrics.KITTI_SHORT_SEGMENTS_M):g} m",
+            ha="center",
+            transform=ax.transAxes,
+        )
         return
     for length in metrics.KITTI_SHORT_SEGMENTS_M:
         chosen = [s for s in segments if s.length_m == length]
         if chosen:
             starts = [distance[s.first] for s in chosen]
-            ax.plot(starts, [100 * s.translation_m / s.length_m for s in chosen], "o-", ms=3, lw=1,
-                    label=f"{length:g} m segments ({len(chosen)})")
-    ax.axhline(values.get("rpe_trans_pct") or 0.0, color="k", ls="--", lw=1,
-               label=f"mean: rpe_trans_pct {_fmt(values.get('rpe_trans_pct'), ' %')}"
-               f"; rpe_rot_deg_per_100m {_fmt(values.get('rpe_rot_deg_per_100m'))}")
+            ax.plot(
+                starts,
+                [100 * s.translation_m / s.length_m for s in chosen],
+                "o-",
+                ms=3,
+                lw=1,
+                label=f"{length:g} m segments ({len(chosen)})",
+            )
+    ax.axhline(
+        values.get("rpe_trans_pct") or 0.0,
+        color="k",
+        ls="--",
+        lw=1,
+        label=f"mean: rpe_trans_pct {_fmt(values.get('rpe_trans_pct'), ' %')}"
+        f"; rpe_rot_deg_per_100m {_fmt(values.get('rpe_rot_deg_per_100m'))}",
+    )
     ax.set_ylim(bottom=0)
     ax.legend(loc="best", fontsize=9)
 

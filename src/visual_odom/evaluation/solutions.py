@@ -32,7 +32,9 @@ def solution_file(path: Path) -> Path:
             raise StudentCodeError(f"{path} has no {EXERCISE_FILE}: give a student's folder or a .py file")
         return inside.resolve()
     if not path.is_file():
-        raise StudentCodeError(f"solution {path} does not exist; give .py files or folders with {EXERCISE_FILE}")
+        raise StudentCodeError(
+            f"solution {path} does not exist; give .py files or folders with {EXERCISE_FILE}"
+        )
     return path.resolve()
 
 

@@ -19,10 +19,10 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import CameraInfo
 
 from ..bus import topics
-from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..bus.dds import configure_middleware
 from ..bus.images import encode_image
 from ..bus.messages import point_to_stamped, pose_to_stamped
+from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
@@ -39,7 +39,9 @@ DISCOVERY_SETTLE_S = 1.0
 IN_FLIGHT_S = 1.0
 
 
-def resolve_intrinsics(source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None) -> CameraIntrinsics:
+def resolve_intrinsics(
+    source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None
+) -> CameraIntrinsics:
     """The bag's camera_info, else ``--calib``, else the exercise's KITTI matrix for bags and
     live topics, else (video) an estimate from the frame size."""
     if source.intrinsics is not None:
@@ -61,7 +63,8 @@ def camera_info_message(intrinsics: CameraIntrinsics) -> CameraInfo:
     msg.d = [0.0] * 5
     msg.k = [float(v) for v in intrinsics.matrix.reshape(-1)]
     msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    msg.p = [intrinsics.fx, 0.0, intrinsics.cx, 0.0, 0.0, intrinsics.fy, intrinsics.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    fx, fy, cx, cy = intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
+    msg.p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     return msg
 
 
@@ -101,11 +104,15 @@ class Runtime:
         self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node)
         self._estimate_sub = topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
         topics.ESTIMATED_POSE.subscription(self.node, self._on_estimated_pose)
-        topics.PROCESSING_TIME.subscription(self.node, lambda msg: self.recorder.add_processing_time(msg.data))
+        topics.PROCESSING_TIME.subscription(
+            self.node, lambda msg: self.recorder.add_processing_time(msg.data)
+        )
         if source is None:
             source = open_source(live=True, node=self.node)
         self._add_source(source)
-        self.playback = Playback(source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None)
+        self.playback = Playback(
+            source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None
+        )
         student_env = {LOCKSTEP_ENV: "1"} if lockstep else {}
         self.student = (
             StudentProcess(student_path, self._console_line, self._student_exited, student_args, student_env)
@@ -145,7 +152,8 @@ class Runtime:
     def _hal_writer_matched(self) -> bool:
         """A HAL's estimate writer is in the graph and our reader has matched it."""
         writers = self.node.get_publishers_info_by_topic(topics.ESTIMATED_POINT.name)
-        return any(w.node_name == HAL_NODE_NAME for w in writers) and self._estimate_sub.get_publisher_count() >= len(writers)
+        matched: int = self._estimate_sub.get_publisher_count()
+        return any(w.node_name == HAL_NODE_NAME for w in writers) and matched >= len(writers)
 
     def _student_listens(self) -> bool:
         """Some other node (not ours: the viewer shares it) subscribes to an input topic, and
@@ -153,7 +161,8 @@ class Runtime:
         publishers = {topics.IMAGE_RAW.name: self._image_pub, **self._passthrough}
         for name, publisher in publishers.items():
             readers = self.node.get_subscriptions_info_by_topic(name)
-            foreign = [r for r in readers if (r.node_name, r.node_namespace) != (self.node.get_name(), self.node.get_namespace())]
+            ours = (self.node.get_name(), self.node.get_namespace())
+            foreign = [r for r in readers if (r.node_name, r.node_namespace) != ours]
             if foreign and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
                 return True
         return False
@@ -190,7 +199,8 @@ class Runtime:
             if item.frame.index == 0:
                 self._publish_intrinsics(item.frame)
             self.recorder.add_frame(item.frame.stamp_ns)
-            self._image_pub.publish(encode_image(item.frame.image, item.frame.stamp_ns, topics.CAMERA_FRAME_ID))
+            frame = item.frame
+            self._image_pub.publish(encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID))
 
     def _publish_intrinsics(self, first: Frame) -> None:
         intrinsics = resolve_intrinsics(self.playback.source, self._calib, first)
@@ -214,7 +224,11 @@ class Runtime:
         """Lockstep: hold the next frame until the student estimated this one (or timeout)."""
         if self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s) == "timeout":
             self.recorder.lockstep_timeouts += 1
-            log.warning("lockstep: no estimate for frame %d within %.0f s; going on", frame.index, self._lockstep_timeout_s)
+            log.warning(
+                "lockstep: no estimate for frame %d within %.0f s; going on",
+                frame.index,
+                self._lockstep_timeout_s,
+            )
 
     def wait_for_estimate_of_last_frame(self, timeout_s: float) -> None:
         if self.recorder.last_frame_stamp is not None:
@@ -258,7 +272,10 @@ class Runtime:
         if code == 0:
             message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
         else:
-            message = f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
+            message = (
+                f"student code {self.student.path.name} crashed (exit code {code}); "  # type: ignore[union-attr]
+                "the runtime keeps serving"
+            )
         log.log(logging.WARNING if code else logging.INFO, message)
         for listener in list(self._console_listeners):
             listener(f"[visual-odom] {message}")

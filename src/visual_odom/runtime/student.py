@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import signal
@@ -72,9 +73,12 @@ class StudentProcess:
                 errors="replace",  # a stray non-UTF-8 byte must not stop the console
                 bufsize=1,
                 start_new_session=True,  # its own process group: stopped as a whole, no orphans
-                preexec_fn=_end_with_parent,
+                preexec_fn=_end_with_parent,  # noqa: PLW1509 (one prctl call, no locks taken)
             )
-            threading.Thread(target=self._pump, args=(self._process,), name="student-output", daemon=True).start()
+            pump = threading.Thread(
+                target=self._pump, args=(self._process,), name="student-output", daemon=True
+            )
+            pump.start()
 
     def _pump(self, process: subprocess.Popen[str]) -> None:
         assert process.stdout is not None
@@ -127,7 +131,5 @@ def _end_with_parent() -> None:
 
 
 def _signal_group(process: subprocess.Popen[str], signum: int) -> None:
-    try:
+    with contextlib.suppress(ProcessLookupError):
         os.killpg(process.pid, signum)
-    except ProcessLookupError:
-        pass
