@@ -13,7 +13,7 @@ import pytest
 os.environ["ROS_DOMAIN_ID"] = os.environ.get("VISUAL_ODOM_TEST_DOMAIN", str(1 + os.getpid() % 100))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
-from visual_odom.bus.dds import configure_middleware  # noqa: E402
+from visual_odom.bus.dds import configure_middleware
 
 configure_middleware()
 
@@ -37,6 +37,7 @@ def run_cli(*args: object, timeout: float = 120) -> subprocess.CompletedProcess[
     """``visual-odom ARGS`` as a user runs it, in a child process on this session's domain."""
     return subprocess.run(
         [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
+        check=False,
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -73,7 +74,7 @@ def ros_node():  # type: ignore[no-untyped-def]
     thread.start()
     yield node
     executor.shutdown(timeout_sec=2)
-    node.destroy_node()
+    node.destroy_node()  # type: ignore[no-untyped-call]
     rclpy.shutdown(context=context)
 
 

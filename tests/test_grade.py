@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from playwright.sync_api import Browser
 
 from conftest import KITTI_FIXTURE, run_cli, wait_until
 from visual_odom.bundled import REFERENCE
@@ -262,7 +263,9 @@ def test_ctrl_c_stops_every_run_and_leaves_nothing(bags: list[Path], tmp_path: P
         text=True,
         env=os.environ.copy(),
     )
-    students = lambda: [c for c in _processes_mentioning(str(tmp_path)) if "student_main" in c]  # noqa: E731
+    def students() -> list[str]:
+        return [c for c in _processes_mentioning(str(tmp_path)) if "student_main" in c]
+
     assert wait_until(lambda: len(students()) == 2, timeout=60), _processes_mentioning(str(tmp_path))
     grade.send_signal(signal.SIGINT)  # what Ctrl-C sends it
     _, err = grade.communicate(timeout=60)
@@ -299,7 +302,7 @@ def test_a_domain_with_someone_on_it_is_not_taken() -> None:
             for lease in leases:
                 lease.release()
     finally:
-        node.destroy_node()
+        node.destroy_node()  # type: ignore[no-untyped-call]
         context.try_shutdown()
         context.destroy()
 
@@ -318,8 +321,8 @@ def test_grade_rejects_bad_input_in_one_line(bags: list[Path], tmp_path: Path) -
 @pytest.mark.browser
 @pytest.mark.slow
 def test_the_html_sorts_by_a_column(
-    graded: tuple[Path, subprocess.CompletedProcess[str], set[str]], browser
-) -> None:  # type: ignore[no-untyped-def]
+    graded: tuple[Path, subprocess.CompletedProcess[str], set[str]], browser: Browser
+) -> None:
     root, _, _ = graded
     page = browser.new_page()
     try:
@@ -328,9 +331,8 @@ def test_the_html_sorts_by_a_column(
         column = headers.index("ate_sim3_rmse_m")
 
         def values() -> list[str]:
-            return page.locator(f"#results tbody tr td:nth-child({column + 1})").evaluate_all(
-                "cells => cells.map(c => c.dataset.value)"
-            )
+            cells = page.locator(f"#results tbody tr td:nth-child({column + 1})")
+            return [str(v) for v in cells.evaluate_all("cells => cells.map(c => c.dataset.value)")]
 
         page.locator("#results thead th", has_text="solution").first.click()
         page.locator("#results thead th", has_text="ate_sim3_rmse_m").click()

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.axes import Axes
 
 from visual_odom.evaluation.grade import Outcome, RunRecord, status_of
 from visual_odom.evaluation.leaderboard import format_leaderboard, results_html
@@ -16,6 +17,12 @@ from visual_odom.evaluation.solutions import resolve_solutions, solution_options
 from visual_odom.types import StampedPose
 
 TITLE = ReportTitle("alice", "kitti00", "--scale gt")
+
+
+def _legend(axes: Axes) -> list[str]:
+    legend = axes.get_legend()
+    assert legend is not None
+    return [text.get_text() for text in legend.get_texts()]
 
 
 def _drive(length_m: float, step_m: float = 1.0) -> list[StampedPose]:
@@ -52,20 +59,19 @@ def test_the_figure_has_labelled_axes_in_metres_and_legends_that_quote_the_metri
     values = _values(est, truth)
     figure = report_figure(est, truth, values, TITLE)
     top, error, segments = figure.axes
-    assert figure._suptitle is not None
-    assert figure._suptitle.get_text() == "alice on kitti00 (scale: --scale gt)"
+    assert figure.get_suptitle() == "alice on kitti00 (scale: --scale gt)"
     assert (top.get_xlabel(), top.get_ylabel()) == ("x (m, right)", "z (m, forward)")
     assert top.get_aspect() == 1.0  # equal aspect
-    top_labels = [t.get_text() for t in top.get_legend().get_texts()]
+    top_labels = _legend(top)
     assert {"ground truth", "estimate (as published)", "start", "end (ground truth)"} <= set(top_labels)
     assert error.get_xlabel() == "distance travelled along the ground truth (m)"
     assert error.get_ylabel() == "position error (m)"
-    error_labels = [t.get_text() for t in error.get_legend().get_texts()]
+    error_labels = _legend(error)
     assert f"Sim(3)-aligned: ate_sim3_rmse_m {values['ate_sim3_rmse_m']:.3f} m" in error_labels
     assert f"SE(3)-aligned: ate_se3_rmse_m {values['ate_se3_rmse_m']:.3f} m" in error_labels
     assert any(label.startswith("raw, as published") for label in error_labels)
     assert segments.get_ylabel() == "translation error (% of segment length)"
-    segment_labels = [t.get_text() for t in segments.get_legend().get_texts()]
+    segment_labels = _legend(segments)
     assert f"mean: rpe_trans_pct {values['rpe_trans_pct']:.3f} %; rpe_rot_deg_per_100m n/a" in segment_labels
 
 
@@ -74,7 +80,7 @@ def test_the_aligned_curve_is_the_printed_rmse() -> None:
     est = _estimate(truth, scale=0.8)
     values = _values(est, truth)
     figure = report_figure(est, truth, values, TITLE)
-    curve = next(line for line in figure.axes[1].get_lines() if line.get_label().startswith("Sim(3)"))
+    curve = next(line for line in figure.axes[1].get_lines() if str(line.get_label()).startswith("Sim(3)"))
     errors = np.asarray(curve.get_ydata(), dtype=np.float64)
     assert np.sqrt(np.mean(errors**2)) == pytest.approx(values["ate_sim3_rmse_m"], rel=1e-9)
 

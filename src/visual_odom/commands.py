@@ -348,17 +348,17 @@ def odometer(argv: Sequence[str]) -> int:
         node = OdometerNode(parameter_overrides=overrides)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.utilities.ok():
             # Bounded waits: rclpy's SIGTERM handler can wake a waiting executor just before it
             # shuts the context down, leaving an unbounded spin() asleep for good.
             executor.spin_once(timeout_sec=SHUTDOWN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:
-        if rclpy.ok():  # not the shutdown racing our wait set: a real failure
+        if rclpy.utilities.ok():  # not the shutdown racing our wait set: a real failure
             raise
     finally:
         if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+            node.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.utilities.try_shutdown()
     return 0

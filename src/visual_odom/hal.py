@@ -65,8 +65,8 @@ def init_rclpy() -> None:
     """Initialise rclpy's default context once, the way importing WebGUI promises."""
     configure_middleware()
     if rclpy.utilities.g_default_context is None:
-        rclpy.utilities.g_default_context = _SharedDefaultContext()
-    if not rclpy.ok():
+        rclpy.utilities.g_default_context = _SharedDefaultContext()  # type: ignore[assignment]
+    if not rclpy.utilities.ok():
         rclpy.init()
 
 
@@ -133,7 +133,7 @@ class HalClient:
             pass
         self._executor.shutdown(timeout_sec=1.0)
         self._spin_thread.join(timeout=1.0)  # it checks the context once more on its way out
-        self._node.destroy_node()
+        self._node.destroy_node()  # type: ignore[no-untyped-call]
         for context in (self._context, rclpy.utilities.get_default_context()):
             context.try_shutdown()
             context.destroy()  # frees the DDS participant and its shared-memory segment
@@ -212,7 +212,7 @@ class HalClient:
         if self._debug_pub.get_subscription_count():  # 1.4 MB nobody would read: skip it
             self._debug_pub.publish(encode_image(display, self._stamp_ns(), topics.CAMERA_FRAME_ID))
 
-    def show_estimated_point(self, point: Sequence[float]) -> None:
+    def show_estimated_point(self, point: Sequence[float] | np.ndarray) -> None:
         x, y, z = as_point(point)
         msg = PointStamped()
         self._stamp(msg.header)

@@ -37,6 +37,7 @@ from collections.abc import Callable
 from contextlib import closing
 from io import StringIO
 from pathlib import Path
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -90,7 +91,7 @@ def read_kitti_times(path: str | Path) -> np.ndarray:
 
 def _camera_info(p0: np.ndarray, width: int, height: int, stamp_ns: int) -> bytes:
     msg = _CameraInfo(
-        header=header(stamp_ns, topics.CAMERA_FRAME_ID),
+        header=cast(Any, header(stamp_ns, topics.CAMERA_FRAME_ID)),
         height=height,
         width=width,
         distortion_model="plumb_bob",
@@ -109,7 +110,7 @@ def _pose(pose: np.ndarray, stamp_ns: int) -> bytes:
     x, y, z = (float(v) for v in pose[:, 3])
     qx, qy, qz, qw = quat_xyzw_from_rotation(pose[:, :3])
     msg = _PoseStamped(
-        header=header(stamp_ns, topics.WORLD_FRAME_ID),
+        header=cast(Any, header(stamp_ns, topics.WORLD_FRAME_ID)),
         pose=_Pose(position=_Point(x=x, y=y, z=z), orientation=_Quaternion(x=qx, y=qy, z=qz, w=qw)),
     )
     return bytes(TYPESTORE.serialize_cdr(msg, topics.GT_POSE.type_name))

@@ -17,6 +17,7 @@ matplotlib.use("Agg")  # before pyplot: files only, never a window
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from ..trajectory import metrics
@@ -70,7 +71,7 @@ def report_figure(
     return figure
 
 
-def _top_view(ax: plt.Axes, est: np.ndarray, ref: np.ndarray) -> None:
+def _top_view(ax: Axes, est: np.ndarray, ref: np.ndarray) -> None:
     ax.set_title("top view")
     ax.set_xlabel("x (m, right)")
     ax.set_ylabel("z (m, forward)")
@@ -88,7 +89,7 @@ def _top_view(ax: plt.Axes, est: np.ndarray, ref: np.ndarray) -> None:
 
 
 def _error_against_distance(
-    ax: plt.Axes, est: np.ndarray, ref: np.ndarray, values: Mapping[str, float | int | None]
+    ax: Axes, est: np.ndarray, ref: np.ndarray, values: Mapping[str, float | int | None]
 ) -> None:
     ax.set_title("position error against distance travelled")
     ax.set_xlabel("distance travelled along the ground truth (m)")
@@ -127,7 +128,7 @@ def _error_against_distance(
 
 
 def _segments(
-    ax: plt.Axes,
+    ax: Axes,
     estimated: Sequence[StampedPose],
     truth: Sequence[StampedPose],
     values: Mapping[str, float | int | None],

@@ -9,7 +9,7 @@ devkit's t_rel/r_rel over its own 100–800 m segments; ``write_report`` puts bo
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -60,7 +60,7 @@ def score(
         "vo_ms_per_frame_median": float(np.median(time_per_frame_ms)) if len(time_per_frame_ms) else None,
         "wall_s": round(wall_s, 3),
     }
-    computations = {
+    computations: dict[str, Callable[[], float]] = {
         "path_length_m": lambda: metrics.path_length_m(ref),
         "ate_sim3_rmse_m": lambda: metrics.ate_sim3_rmse_m(est, ref),
         "ate_se3_rmse_m": lambda: metrics.ate_se3_rmse_m(est, ref),

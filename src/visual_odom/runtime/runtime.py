@@ -177,7 +177,7 @@ class Runtime:
         self.executor.shutdown(timeout_sec=2)
         if self._spin_thread.is_alive():
             self._spin_thread.join(timeout=2)  # it checks the context once more on its way out
-        self.node.destroy_node()
+        self.node.destroy_node()  # type: ignore[no-untyped-call]
         self.context.try_shutdown()
         self.context.destroy()  # frees the DDS participant and its shared-memory segment
 
@@ -348,4 +348,5 @@ def _rclpy_type(msgtype: str) -> type:
     """``sensor_msgs/msg/Image`` -> the rclpy message class."""
     package, _, name = msgtype.split("/")
     module = __import__(f"{package}.msg", fromlist=[name])
-    return getattr(module, name)
+    msg_type: type = getattr(module, name)
+    return msg_type

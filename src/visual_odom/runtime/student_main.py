@@ -15,8 +15,9 @@ def _stopped_by_runtime(signum: int, frame: object) -> None:
     """SIGTERM: the runtime is done with us; the HAL need not wait for its last estimates to
     be acknowledged. That wait raced rclpy's own SIGTERM shut-down and ran out its 2 s in 2 of
     6 stops measured, which was most of an eval's shut-down."""
-    hal = sys.modules.get("visual_odom.hal")  # only if the student's file imported the HAL
-    if hal is not None:
+    if "visual_odom.hal" in sys.modules:  # the student's file uses the HAL (importing it is free now)
+        from .. import hal
+
         hal.stopped_by_runtime = True
     sys.exit(0)
 
