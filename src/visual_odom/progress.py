@@ -40,6 +40,7 @@ class Progress:
         self._terminal = self._stream.isatty() if terminal is None else terminal
         self._poll, self._describe, self._interval_s = poll, describe, interval_s
         self._done = 0
+        self._started = time.monotonic()
         self._detail = ""
         self._last_tenth = -1
         self._stop = threading.Event()
@@ -49,6 +50,7 @@ class Progress:
         self._lock = threading.Lock()
 
     def __enter__(self) -> Progress:
+        self._started = time.monotonic()
         if self._terminal:
             from rich.console import Console
             from rich.progress import (
@@ -56,7 +58,6 @@ class Progress:
                 MofNCompleteColumn,
                 TextColumn,
                 TimeElapsedColumn,
-                TimeRemainingColumn,
             )
             from rich.progress import Progress as RichProgress
 
@@ -66,14 +67,13 @@ class Progress:
                 MofNCompleteColumn(),
                 TextColumn(self.unit),
                 TimeElapsedColumn(),
-                TextColumn("ETA"),
-                TimeRemainingColumn(),
+                TextColumn("ETA {task.fields[eta]}"),
                 TextColumn("{task.fields[detail]}"),
                 console=Console(file=self._stream),
                 transient=False,
             )
             rich.start()
-            self._task = rich.add_task(self.label, total=self.total, detail="")
+            self._task = rich.add_task(self.label, total=self.total, detail="", eta="-")
             self._rich = rich
         if self._poll is not None or self._describe is not None:
             self._thread = threading.Thread(target=self._polling, name=f"progress-{self.label}", daemon=True)
@@ -100,7 +100,9 @@ class Progress:
             if detail is not None:
                 self._detail = detail
             if self._rich is not None:
-                self._rich.update(self._task, completed=done, detail=self._detail)  # type: ignore[attr-defined]
+                left = eta_s(self._started, done, self.total) if self.total else None
+                eta = "-" if left is None else f"{left:.0f} s"
+                self._rich.update(self._task, completed=done, detail=self._detail, eta=eta)  # type: ignore[attr-defined]
                 return
             if not self.total:
                 return
@@ -111,9 +113,12 @@ class Progress:
 
     def _line(self) -> None:
         percent = 100 * self._done // self.total if self.total else 0
+        going = bool(self.total) and self._done < (self.total or 0)
+        left = eta_s(self._started, self._done, self.total or 0) if going else None
+        eta = f", ETA {left:.0f} s" if left is not None else ""
         extra = f"; {self._detail}" if self._detail else ""
         print(
-            f"[visual-odom] {self.label}: {self._done}/{self.total} {self.unit} ({percent} %){extra}",
+            f"[visual-odom] {self.label}: {self._done}/{self.total} {self.unit} ({percent} %{eta}){extra}",
             file=self._stream,
             flush=True,
         )
