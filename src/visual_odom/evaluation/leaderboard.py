@@ -106,7 +106,9 @@ th[data-order="asc"]::after { content: " ▲"; }
 th[data-order="desc"]::after { content: " ▼"; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 tr.bad td { background: #fff3f3; }
-img { max-width: 160px; }
+img { height: 64px; vertical-align: middle; }
+td { white-space: nowrap; }
+td.status { white-space: normal; min-width: 16em; max-width: 30em; }
 """
 
 
@@ -121,8 +123,9 @@ def results_html(out: Path, rows: Sequence[dict[str, object]], *, title: str) ->
             value = row.get(key)
             sort_value = "" if value is None else str(value)
             numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
+            css = " class=num" if numeric else (" class=status" if key == "status" else "")
             cells.append(
-                f'<td data-value="{html.escape(sort_value)}"{" class=num" if numeric else ""}>'
+                f'<td data-value="{html.escape(sort_value)}"{css}>'
                 f"{html.escape(_text(value))}</td>"
             )
         run = str(row.get("run") or "")
@@ -135,8 +138,8 @@ def results_html(out: Path, rows: Sequence[dict[str, object]], *, title: str) ->
                 + links
             )
         cells.append(f'<td data-value="{html.escape(run)}">{links}</td>')
-        css = "" if row.get("status") == "ok" else ' class="bad"'
-        lines.append(f"<tr{css}>{''.join(cells)}</tr>")
+        row_css = "" if row.get("status") == "ok" else ' class="bad"'
+        lines.append(f"<tr{row_css}>{''.join(cells)}</tr>")
     return (
         "<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
         f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>\n"
