@@ -195,3 +195,19 @@ def test_leaderboard_and_page_escape_and_show_every_row(tmp_path: Path) -> None:
     assert "a<b" in table and "n/a" in table and len(table.splitlines()) == 4
     page = results_html(tmp_path, rows, title="t")
     assert "a&lt;b" in page and "a<b" not in page and page.count("<tr") == 3
+
+
+def test_progress_prints_plain_lines_off_a_terminal() -> None:
+    import io
+
+    from visual_odom.progress import PLAIN_LINE, Progress
+
+    stream = io.StringIO()
+    with Progress("eval", 300, "frames", stream=stream) as bar:  # a StringIO is no terminal
+        for done in range(301):
+            bar.update(done)
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 11  # every tenth, not every frame
+    assert lines[-1] == "[visual-odom] eval: 300/300 frames (100 %)"
+    match = PLAIN_LINE.match(lines[4])
+    assert match is not None and (match["label"], match["done"], match["total"]) == ("eval", "120", "300")
