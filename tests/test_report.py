@@ -157,12 +157,13 @@ def test_statuses() -> None:
 
 
 def test_the_eval_header_names_the_solution_own_options(tmp_path: Path) -> None:
-    from visual_odom.bundled import REFERENCE
+    from visual_odom.bundled import EXERCISES, REFERENCE
 
     assert solution_options(REFERENCE, None).args == ("--scale", "gt")
     assert solution_options(REFERENCE, "ground").scale == "--scale ground"
+    assert solution_options(EXERCISES / "reference_ros2.py", None).args == ("--scale", "gt")  # handed on
     plain = tmp_path / "exercise.py"
-    plain.write_text("import WebGUI\n")
+    plain.write_text("import WebGUI  # --scale in a comment is no option\nparser_flag = '--scale-factor'\n")
     options = solution_options(plain, "gt")
     assert options.args == () and options.scale == "its own (no --scale option)" and options.ignored_scale
 

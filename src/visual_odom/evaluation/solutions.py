@@ -8,6 +8,7 @@ reference does); a student's file without one would stop on an argument it does 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 from typing import NamedTuple
 
@@ -54,12 +55,18 @@ def resolve_solutions(paths: list[Path]) -> list[Solution]:
 
 
 def declares_option(path: Path, option: str) -> bool:
-    """The file spells ``option`` as a string literal (``parser.add_argument("--scale", …)``)."""
+    """A string of the file names ``option``: ``parser.add_argument("--scale", …)``, or the
+    docstring of a file that hands its arguments on (``reference_ros2.py`` to the odometer node).
+    Comments do not count, nor longer options (``--scale-factor``)."""
     try:
         tree = ast.parse(path.read_bytes(), str(path))
     except (SyntaxError, ValueError, OSError):
         return False
-    return any(isinstance(node, ast.Constant) and node.value == option for node in ast.walk(tree))
+    named = re.compile(re.escape(option) + r"(?![\w-])")
+    return any(
+        isinstance(node, ast.Constant) and isinstance(node.value, str) and named.search(node.value)
+        for node in ast.walk(tree)
+    )
 
 
 class SolutionOptions(NamedTuple):
