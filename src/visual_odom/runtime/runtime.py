@@ -140,7 +140,7 @@ class Runtime:
         # Our writers have matched the student's readers; give the readers the same moment to
         # match our writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
         # In lockstep the HAL tells us when: its estimate writer appears once its readers matched
-        # ours (hal.py). That handshake took 3–30 ms in place of the 1 s settle, which was
+        # ours (hal.py). That handshake took 74–87 ms in place of the 1 s settle, which was
         # 1.0 s of a 5.6 s eval of 300 frames (bench/eval.py).
         settled = time.monotonic() + DISCOVERY_SETTLE_S
         while self._lockstep and time.monotonic() < settled:
