@@ -47,8 +47,9 @@ stopped_by_runtime = False
 """Set by the student process's SIGTERM handler (``runtime/student_main.py``): nothing to deliver."""
 
 LOCKSTEP_ENV = "VISUAL_ODOM_LOCKSTEP"
-"""Set to ``1`` by the runtime for a student process it paces in lockstep (``eval``, ``grade``,
-``run --lockstep``): ``Frequency.tick`` then ends its sleep as soon as the next frame is there."""
+"""Set by the runtime for a student process it paces in lockstep (``eval``, ``grade``,
+``run --lockstep``) to the topics it writes, comma-separated: the HAL's readers match those
+before its writers exist, and ``Frequency.tick`` ends its sleep as soon as the next frame is there."""
 
 
 class _SharedDefaultContext(Context):
@@ -91,8 +92,9 @@ class HalClient:
             topics.GT_POSE.subscription(node, self._on_pose),
             topics.CAMERA_INFO.subscription(node, self._on_camera_info),
         ]
-        if os.environ.get(LOCKSTEP_ENV) == "1":
-            self._wait_for_inputs_matched(inputs)
+        written = {name for name in os.environ.get(LOCKSTEP_ENV, "").split(",") if name}
+        if written:
+            self._wait_for_inputs_matched([s for s in inputs if s.topic_name in written])
         self._point_pub = topics.ESTIMATED_POINT.publisher(node)
         self._pose_pub = topics.ESTIMATED_POSE.publisher(node)
         self._debug_pub = topics.IMAGE_DEBUG.publisher(node)
@@ -107,17 +109,15 @@ class HalClient:
         atexit.register(self.close)
 
     def _wait_for_inputs_matched(self, inputs: list[Subscription]) -> None:
-        """Lockstep's half of a handshake: our readers match the runtime's writers (the image's
-        and every one the graph shows on our input topics) before our writers exist; the runtime
-        sends the first frame once it matched our estimate writer. A BEST_EFFORT reader that has
-        not matched yet drops what comes: without this, 6 of 8 evals lost frame 0's ground truth
-        (and fell back to unit scale) when the runtime did not wait out a 1 s settle."""
+        """Lockstep's half of a handshake: our readers of the topics the runtime writes match its
+        writers before our writers exist; the runtime sends the first frame once it matched our
+        estimate writer. A BEST_EFFORT reader that has not matched yet drops what comes: without
+        this, 6 of 8 evals lost frame 0's ground truth (and fell back to unit scale) when the
+        runtime did not wait out a 1 s settle; going by what the graph showed, 1 in 8 still did
+        on a loaded machine, hence the runtime's list of its topics."""
         deadline = time.monotonic() + _MATCH_WAIT_S
-        image = inputs[0]
         while time.monotonic() < deadline:
-            if image.get_publisher_count() >= 1 and all(
-                s.get_publisher_count() >= self._node.count_publishers(s.topic_name) for s in inputs
-            ):
+            if all(s.get_publisher_count() >= 1 for s in inputs):
                 return
             time.sleep(0.005)  # rclpy offers no event for a matched publisher
 
@@ -300,7 +300,7 @@ class LoopTimer:
     def __init__(self) -> None:
         self._last: float | None = None
         self._rate_hz = 0.0
-        self._lockstep = os.environ.get(LOCKSTEP_ENV) == "1"
+        self._lockstep = bool(os.environ.get(LOCKSTEP_ENV))
 
     def tick(self, ideal_rate: float) -> float:
         if ideal_rate <= 0:

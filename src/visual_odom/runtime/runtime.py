@@ -113,7 +113,8 @@ class Runtime:
         self.playback = Playback(
             source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None
         )
-        student_env = {LOCKSTEP_ENV: "1"} if lockstep else {}
+        written = [topics.IMAGE_RAW.name, topics.CAMERA_INFO.name, *self._passthrough]
+        student_env = {LOCKSTEP_ENV: ",".join(written)} if lockstep else {}
         self.student = (
             StudentProcess(student_path, self._console_line, self._student_exited, student_args, student_env)
             if student_path
