@@ -217,24 +217,20 @@ def test_grade_runs_on_domains_of_their_own_and_leaves_nothing(
 
 @pytest.mark.slow
 def test_grade_reports_a_hang_and_part_of_the_frames(bags: list[Path], tmp_path: Path) -> None:
-    solutions = [_solution(tmp_path, "hang", HANG), _solution(tmp_path, "half", HALF)]
-    result = run_cli(
-        "grade",
-        *solutions,
-        "--bag",
-        bags[0],
-        "--timeout",
-        "25",
-        "--frame-timeout",
-        "0.5",
-        "--out",
-        tmp_path / "out",
-        timeout=200,
+    hang = run_cli(
+        "grade", _solution(tmp_path, "hang", HANG), "--bag", bags[0], "--timeout", "8",
+        "--out", tmp_path / "hang", timeout=200,
     )
-    assert result.returncode == 0, result.stdout + result.stderr
-    rows = {row["solution"]: row for row in json.loads((tmp_path / "out" / "results.json").read_text())}
-    assert rows["hang"]["status"] == "timed out after 25 s (0 of 20 frames sent)"
-    assert rows["half"]["status"] == "12 of 20 frames"
+    half = run_cli(
+        "grade", _solution(tmp_path, "half", HALF), "--bag", bags[0], "--frame-timeout", "0.5",
+        "--out", tmp_path / "half", timeout=300,
+    )
+    for result in (hang, half):
+        assert result.returncode == 0, result.stdout + result.stderr
+    [hung] = json.loads((tmp_path / "hang" / "results.json").read_text())
+    assert hung["status"] == "timed out after 8 s (0 of 20 frames sent)"
+    [partial] = json.loads((tmp_path / "half" / "results.json").read_text())
+    assert partial["status"] == "12 of 20 frames"
     assert _processes_mentioning(str(tmp_path)) == []
 
 
