@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import atexit
 import math
+import os
 import threading
 import time
 from collections.abc import Sequence
@@ -21,6 +22,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.subscription import Subscription
 from std_msgs.msg import Float32
 
 from .bus import topics
@@ -37,6 +39,17 @@ _GT_WAIT_S = 0.2
 _CAMERA_INFO_WAIT_S = 5.0
 _POLL_WAIT_S = 0.001
 _DELIVERY_WAIT_S = 2.0
+_MATCH_WAIT_S = 5.0
+
+HAL_NODE_NAME = "webgui_hal"
+
+stopped_by_runtime = False
+"""Set by the student process's SIGTERM handler (``runtime/student_main.py``): nothing to deliver."""
+
+LOCKSTEP_ENV = "VISUAL_ODOM_LOCKSTEP"
+"""Set by the runtime for a student process it paces in lockstep (``eval``, ``grade``,
+``run --lockstep``) to the topics it writes, comma-separated: the HAL's readers match those
+before its writers exist, and ``Frequency.tick`` ends its sleep as soon as the next frame is there."""
 
 
 class _SharedDefaultContext(Context):
@@ -66,7 +79,7 @@ class HalClient:
         """After ``init_rclpy`` (importing the HAL), which configured the middleware."""
         self._context = Context()
         rclpy.init(context=self._context)
-        self._node = rclpy.create_node("webgui_hal", context=self._context)
+        self._node = rclpy.create_node(HAL_NODE_NAME, context=self._context)
         self._lock = threading.Condition()
         self._newest_raw: bytes | None = None
         self._received = 0
@@ -75,9 +88,14 @@ class HalClient:
         self._ground_truth = TruthBuffer()
         self._camera_matrix: np.ndarray | None = None
         node = self._node
-        topics.IMAGE_RAW.subscription(node, self._on_image, raw=True)
-        topics.GT_POSE.subscription(node, self._on_pose)
-        topics.CAMERA_INFO.subscription(node, self._on_camera_info)
+        inputs = [
+            topics.IMAGE_RAW.subscription(node, self._on_image, raw=True),
+            topics.GT_POSE.subscription(node, self._on_pose),
+            topics.CAMERA_INFO.subscription(node, self._on_camera_info),
+        ]
+        written = {name for name in os.environ.get(LOCKSTEP_ENV, "").split(",") if name}
+        if written:
+            self._wait_for_inputs_matched([s for s in inputs if s.topic_name in written])
         self._point_pub = topics.ESTIMATED_POINT.publisher(node)
         self._pose_pub = topics.ESTIMATED_POSE.publisher(node)
         self._debug_pub = topics.IMAGE_DEBUG.publisher(node)
@@ -92,12 +110,26 @@ class HalClient:
         self._spin_thread.start()
         atexit.register(self.close)
 
+    def _wait_for_inputs_matched(self, inputs: list[Subscription]) -> None:
+        """Lockstep's half of a handshake: our readers of the topics the runtime writes match its
+        writers before our writers exist; the runtime sends the first frame once it matched our
+        estimate writer. A BEST_EFFORT reader that has not matched yet drops what comes: without
+        this, 6 of 8 evals lost frame 0's ground truth (and fell back to unit scale) when the
+        runtime did not wait out a 1 s settle; going by what the graph showed, 1 in 8 still did
+        on a loaded machine, hence the runtime's list of its topics."""
+        deadline = time.monotonic() + _MATCH_WAIT_S
+        while time.monotonic() < deadline:
+            if all(s.get_publisher_count() >= 1 for s in inputs):
+                return
+            time.sleep(0.005)  # rclpy offers no event for a matched publisher
+
     def close(self) -> None:
         """Deliver what was published, then stop spinning before the interpreter tears rclpy
         down under the spinning thread. A student file that ends right after its last
         estimate must not lose it."""
         try:
-            for publisher in (self._point_pub, self._pose_pub, self._processing_pub):
+            estimates = (self._point_pub, self._pose_pub, self._processing_pub)
+            for publisher in () if stopped_by_runtime else estimates:
                 publisher.wait_for_all_acked(Duration(seconds=_DELIVERY_WAIT_S))
         except RCLError:  # a signal (Ctrl-C, SIGTERM) shut the context down: nothing to deliver
             pass
@@ -148,6 +180,11 @@ class HalClient:
             self._returned_index, self._returned_stamp_ns = index, stamp_ns
         return image
 
+    def wait_for_new_frame(self, timeout_s: float) -> None:
+        """Until a frame arrives that getImage() has not returned yet, or ``timeout_s``."""
+        with self._lock:
+            self._lock.wait_for(lambda: self._received - 1 != self._returned_index, timeout=timeout_s)
+
     def frame_index(self) -> int:
         return self._returned_index
 
@@ -179,7 +216,7 @@ class HalClient:
         if self._debug_pub.get_subscription_count():  # 1.4 MB nobody would read: skip it
             self._debug_pub.publish(encode_image(display, self._stamp_ns(), topics.CAMERA_FRAME_ID))
 
-    def show_estimated_point(self, point: Sequence[float]) -> None:
+    def show_estimated_point(self, point: Sequence[float] | np.ndarray) -> None:
         x, y, z = as_point(point)
         msg = PointStamped()
         self._stamp(msg.header)
@@ -263,11 +300,17 @@ def as_point(point: object) -> tuple[float, float, float]:
 
 
 class LoopTimer:
-    """``Frequency.tick``: sleep out the rest of the period and measure the real loop rate."""
+    """``Frequency.tick``: sleep out the rest of the period and measure the real loop rate.
+
+    In lockstep the sleep ends early when the next frame arrives: the runtime holds each frame
+    until the last one's estimate, so a 50 Hz loop (the exercise's default) would otherwise set
+    the pace. Measured on 300 KITTI frames: 19.8 ms per frame with the full sleep, against the
+    8.4 ms the reference takes (6.3 s of a 7.7 s eval)."""
 
     def __init__(self) -> None:
         self._last: float | None = None
         self._rate_hz = 0.0
+        self._lockstep = bool(os.environ.get(LOCKSTEP_ENV))
 
     def tick(self, ideal_rate: float) -> float:
         if ideal_rate <= 0:
@@ -275,7 +318,9 @@ class LoopTimer:
         now = time.perf_counter()
         if self._last is not None:
             remaining = 1.0 / ideal_rate - (now - self._last)
-            if remaining > 0:
+            if remaining > 0 and self._lockstep:
+                client().wait_for_new_frame(remaining)
+            elif remaining > 0:
                 time.sleep(remaining)
             now = time.perf_counter()
             instant = 1.0 / max(now - self._last, 1e-6)
@@ -290,7 +335,7 @@ _client_lock = threading.Lock()
 
 def client() -> HalClient:
     """The process's HAL client, created on first use (so importing the HAL only inits rclpy)."""
-    global _client  # noqa: PLW0603  (one lazily created client per process, under the lock)
+    global _client
     with _client_lock:
         if _client is None:
             _client = HalClient()

@@ -18,6 +18,7 @@ from ..odometry import DETECTOR_NAMES, SCALE_NAMES, GroundPlaneParams, OdometryP
 NODE_NAME = "mono_odometer"
 PROG = "visual-odom odometer"
 
+
 class _Spec(NamedTuple):
     name: str
     default: Any
@@ -28,8 +29,12 @@ class _Spec(NamedTuple):
 
 _DEFAULT_ODOMETRY = OdometryParams()
 PARAMETERS = (
-    _Spec("scale", "ground", "where metres come from: ground (camera height over the road plane), "
-          "unit (every motion 1), gt (ground truth on /kitti/gt/pose; unit if there is none)"),
+    _Spec(
+        "scale",
+        "ground",
+        "where metres come from: ground (camera height over the road plane), "
+        "unit (every motion 1), gt (ground truth on /kitti/gt/pose; unit if there is none)",
+    ),
     _Spec("camera_height", 1.65, "height of the camera above the road, metres (KITTI: 1.65)", 0.0),
     _Spec("camera_pitch", 0.0, "downward tilt of the optical axis from the road plane, radians"),
     _Spec("detector", _DEFAULT_ODOMETRY.detector, f"corner detector: {' or '.join(DETECTOR_NAMES)}"),
@@ -38,12 +43,23 @@ PARAMETERS = (
     _Spec("bucket_height", _DEFAULT_ODOMETRY.bucket_height, "bucketing cell height, pixels", 0),
     _Spec("ransac_iters", _DEFAULT_ODOMETRY.ransac_iters, "essential-matrix RANSAC iterations", 0),
     _Spec("inlier_threshold", _DEFAULT_ODOMETRY.inlier_threshold, "RANSAC inlier distance, pixels", 0.0),
-    _Spec("motion_threshold", _DEFAULT_ODOMETRY.motion_threshold,
-          "a frame is integrated once the median track moved this far since the keyframe, pixels", 0.0),
-    _Spec("odom_frame_id", topics.WORLD_FRAME_ID, "frame_id of ~/odometry and ~/pose: the optical "
-          "frame of the camera at the first frame (or the last reset)"),
-    _Spec("base_link_frame_id", topics.CAMERA_FRAME_ID, "child_frame_id of ~/odometry: the "
-          "camera's optical frame, whose pose and twist it carries"),
+    _Spec(
+        "motion_threshold",
+        _DEFAULT_ODOMETRY.motion_threshold,
+        "a frame is integrated once the median track moved this far since the keyframe, pixels",
+        0.0,
+    ),
+    _Spec(
+        "odom_frame_id",
+        topics.WORLD_FRAME_ID,
+        "frame_id of ~/odometry and ~/pose: the optical "
+        "frame of the camera at the first frame (or the last reset)",
+    ),
+    _Spec(
+        "base_link_frame_id",
+        topics.CAMERA_FRAME_ID,
+        "child_frame_id of ~/odometry: the camera's optical frame, whose pose and twist it carries",
+    ),
 )
 """The node's parameters with their defaults; the flag of ``name`` is ``--name-with-dashes``."""
 
@@ -120,8 +136,6 @@ def _bad(name: str, value: object, expected: str) -> str:
     )
 
 
-
-
 # --- command line
 class _ArgumentParser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
@@ -144,7 +158,11 @@ def build_parser() -> argparse.ArgumentParser:
         kind = type(spec.default)
         choices = {"scale": SCALE_NAMES, "detector": DETECTOR_NAMES}.get(spec.name)
         parser.add_argument(
-            flag_of(spec.name), dest=spec.name, type=kind, choices=choices, default=None,
+            flag_of(spec.name),
+            dest=spec.name,
+            type=kind,
+            choices=choices,
+            default=None,
             metavar=None if choices else spec.name.upper(),
             help=f"{spec.description} (default {spec.default})",
         )
@@ -160,5 +178,3 @@ def parameter_overrides_from(argv: Sequence[str]) -> list[Parameter]:
     args = build_parser().parse_args(plain)
     parameter: Callable[..., Parameter] = Parameter  # rclpy's constructor has no annotations
     return [parameter(name, value=value) for name, value in vars(args).items() if value is not None]
-
-

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -52,10 +53,13 @@ class StudentProcess:
         on_line: Callable[[str], None],
         on_exit: Callable[[int], None] | None = None,
         args: tuple[str, ...] = (),
+        env: dict[str, str] | None = None,
     ) -> None:
         self.path = path
         self.args = args
         """Command-line arguments the file sees in ``sys.argv[1:]``."""
+        self.env = dict(env or {})
+        """Set in its environment on top of ours (which it inherits)."""
         self._on_line = on_line
         self._on_exit = on_exit
         self._process: subprocess.Popen[str] | None = None
@@ -81,6 +85,7 @@ class StudentProcess:
             self._process = subprocess.Popen(
                 command,
                 cwd=self.path.parent,
+                env={**os.environ, **self.env, RUNTIME_PID_ENV: str(os.getpid())},
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
@@ -88,9 +93,11 @@ class StudentProcess:
                 errors="replace",  # a stray non-UTF-8 byte must not stop the console
                 bufsize=1,
                 start_new_session=True,  # its own process group: stopped as a whole, no orphans
-                env={**os.environ, RUNTIME_PID_ENV: str(os.getpid())},
             )
-            threading.Thread(target=self._pump, args=(self._process,), name="student-output", daemon=True).start()
+            pump = threading.Thread(
+                target=self._pump, args=(self._process,), name="student-output", daemon=True
+            )
+            pump.start()
 
     def _build_cpp(self) -> list[str] | None:
         """Compile the C++ file (or take it from the cache); None when it does not compile."""
@@ -155,7 +162,5 @@ class StudentProcess:
 
 
 def _signal_group(process: subprocess.Popen[str], signum: int) -> None:
-    try:
+    with contextlib.suppress(ProcessLookupError):
         os.killpg(process.pid, signum)
-    except ProcessLookupError:
-        pass

@@ -27,8 +27,19 @@ def end_with_runtime() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+def _stopped_by_runtime(signum: int, frame: object) -> None:
+    """SIGTERM: the runtime is done with us; the HAL need not wait for its last estimates to
+    be acknowledged. That wait raced rclpy's own SIGTERM shut-down and ran out its 2 s in 2 of
+    6 stops measured, which was most of an eval's shut-down."""
+    if "visual_odom.hal" in sys.modules:  # the student's file uses the HAL (importing it is free now)
+        from .. import hal
+
+        hal.stopped_by_runtime = True
+    sys.exit(0)
+
+
 def main() -> int:
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    signal.signal(signal.SIGTERM, _stopped_by_runtime)
     end_with_runtime()
     path = Path(sys.argv[1])
     sys.argv = [str(path), *sys.argv[2:]]
