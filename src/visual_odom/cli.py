@@ -11,7 +11,7 @@ from pathlib import Path
 
 from . import commands
 from .bundled import REFERENCE
-from .bus.dds import exit_process
+from .bus.dds import configure_middleware, exit_process
 from .errors import VisualOdomError
 from .odometry import SCALE_NAMES
 
@@ -27,15 +27,28 @@ def _add_source_options(parser: argparse.ArgumentParser, *, required: bool) -> N
     parser.add_argument("--fps", type=float, help="video frame rate, overriding the file's")
 
 
+def _add_discovery_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--discovery",
+        choices=("localhost", "subnet"),
+        help="how far ROS 2 discovery reaches (default: localhost, unless ROS_AUTOMATIC_DISCOVERY_RANGE "
+        "is set). subnet lets nodes on other hosts connect, and sends the camera stream, the "
+        "estimates and the student's topics to anyone on the network on the same ROS_DOMAIN_ID",
+    )
+
+
 def _add_viewer_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="viewer address (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=8080, help="viewer port, or the next free one (default 8080)")
+    parser.add_argument(
+        "--port", type=int, default=8080, help="viewer port, or the next free one (default 8080)"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="visual-odom",
-        description="Runtime, web viewer, bag tools and reference solution of the Visual 3D Odometry exercise.",
+        description="Runtime, web viewer, bag tools and reference solution of the Visual 3D Odometry "
+        "exercise.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -47,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=1.0)
     p.add_argument("--loop", action="store_true")
     p.add_argument("--start", type=float, default=0.0, metavar="SECONDS", help="skip the first SECONDS")
+    _add_discovery_option(p)
 
     p = sub.add_parser("kitti2bag", help="convert a KITTI odometry sequence folder into a ROS 2 bag")
     p.add_argument("seq_dir", type=Path)
@@ -64,14 +78,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="write estimated.tum, groundtruth.tum and run.json here")
     p.add_argument("--no-gui", action="store_true", help="no web viewer")
     _add_viewer_options(p)
+    _add_discovery_option(p)
 
     p = sub.add_parser("serve", help="runtime and viewer with no student code (for nodes started elsewhere)")
     _add_source_options(p, required=True)
     _add_viewer_options(p)
+    _add_discovery_option(p)
 
-    p = sub.add_parser("eval", help="run a solution (default: the reference) in lockstep on a bag and score it")
+    p = sub.add_parser(
+        "eval", help="run a solution (default: the reference) in lockstep on a bag and score it"
+    )
     p.add_argument("bag", type=Path)
-    p.add_argument("--solution", type=Path, help="HAL or ROS 2-direct file (default: the bundled reference.py)")
+    p.add_argument(
+        "--solution", type=Path, help="HAL or ROS 2-direct file (default: the bundled reference.py)"
+    )
     p.add_argument("--scale", choices=SCALE_NAMES, default="gt", help="passed to the solution as --scale")
     p.add_argument("--calib", type=Path)
     p.add_argument("--frames", type=int, help="only the first N frames")
@@ -79,10 +99,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="write trajectories (TUM, KITTI) and report.png here")
 
     sub.add_parser(
-        "odometer", help="the reference odometry as a ROS 2 node (like viso2_ros mono_odometer); see its --help"
+        "odometer",
+        help="the reference odometry as a ROS 2 node (like viso2_ros mono_odometer); see its --help",
     )
 
-    p = sub.add_parser("demo", help="the reference solution on the bundled KITTI frames, in the viewer (make demo)")
+    p = sub.add_parser(
+        "demo", help="the reference solution on the bundled KITTI frames, in the viewer (make demo)"
+    )
     p.add_argument("--no-gui", action="store_true", help="headless: score it in lockstep instead")
     _add_viewer_options(p)
     return parser
@@ -90,7 +113,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _source_options(args: argparse.Namespace) -> commands.SourceOptions:
     return commands.SourceOptions(
-        bag=args.bag, video=args.video, live=args.live, calib=args.calib, rate=args.rate, loop=args.loop, fps=args.fps
+        bag=args.bag,
+        video=args.video,
+        live=args.live,
+        calib=args.calib,
+        rate=args.rate,
+        loop=args.loop,
+        fps=args.fps,
     )
 
 
@@ -103,8 +132,14 @@ def dispatch(args: argparse.Namespace, student_args: tuple[str, ...] = ()) -> in
         return commands.kitti2bag(args.seq_dir, args.out_bag, frames=args.frames)
     if args.command == "run":
         return commands.run(
-            args.file, _source_options(args), student_args=student_args, lockstep=args.lockstep, out=args.out,
-            gui=not args.no_gui, host=args.host, port=args.port,
+            args.file,
+            _source_options(args),
+            student_args=student_args,
+            lockstep=args.lockstep,
+            out=args.out,
+            gui=not args.no_gui,
+            host=args.host,
+            port=args.port,
         )
     if args.command == "serve":
         return commands.run(None, _source_options(args), gui=True, host=args.host, port=args.port)
@@ -139,6 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             split = argv.index("--")
             argv, student_args = argv[:split], tuple(argv[split + 1 :])
         args = build_parser().parse_args(argv)
+        configure_middleware(getattr(args, "discovery", None))
         signal.signal(signal.SIGTERM, _terminate)
         return dispatch(args, student_args)
     except VisualOdomError as err:

@@ -5,19 +5,37 @@ from __future__ import annotations
 import atexit
 import fcntl
 import os
+import socket
 import sys
+import tempfile
 import time
 from pathlib import Path
+from typing import Literal
+
+from ..errors import VisualOdomError
 
 PROFILE_FILE = Path(__file__).with_name("fastdds_profile.xml")
 
+DISCOVERY_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+Discovery = Literal["localhost", "subnet"]
+"""How far ROS 2 discovery reaches: this host only (the default), or the local network."""
 
-def configure_middleware() -> None:
+
+def configure_middleware(discovery: Discovery | None = None) -> None:
     """Select Fast DDS with the project's shared-memory profile, unless the user chose otherwise.
 
-    Only defaults are set, so a user's own profile file or ``RMW_IMPLEMENTATION`` wins. Child
-    processes inherit the same settings.
+    Only defaults are set, so a user's own profile file, ``RMW_IMPLEMENTATION`` or
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` wins. Discovery stays on this host unless ``discovery``
+    is ``subnet`` or the user set the range: Fast DDS otherwise announces every participant
+    (and so every student's camera stream) to the whole LAN. Child processes inherit the same
+    settings.
     """
+    if discovery == "subnet":
+        os.environ[DISCOVERY_ENV] = "SUBNET"
+    elif discovery == "localhost":
+        os.environ[DISCOVERY_ENV] = "LOCALHOST"
+    else:
+        os.environ.setdefault(DISCOVERY_ENV, "LOCALHOST")
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     # Fast DDS 2.x (Jazzy's) reads the FASTRTPS_ name, 3.x the FASTDDS_ one.
     profile = os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE") or os.environ.get(
@@ -35,9 +53,10 @@ _STALE_AFTER_S = 30.0
 def remove_stale_shared_memory() -> int:
     """Delete the Fast DDS shared-memory files that processes gone without cleaning up (killed,
     crashed) left behind: each holds its segment (32 MB) of RAM until removed. A file is stale when no process
-    holds the lock on its ``_el`` companion and it is older than a start-up; returns how many
-    segments were removed."""
-    removed = 0
+    holds the lock on its ``_el`` companion and it is older than a start-up, or (port files
+    seen here: ``fastrtps_port7411`` with no ``_el`` beside it) when its companion is gone;
+    returns how many segments were removed."""
+    removed = _remove_orphans()
     now = time.time()
     for lock_file in SHM_DIR.glob("fastrtps_*_el"):
         try:
@@ -59,6 +78,87 @@ def remove_stale_shared_memory() -> int:
         finally:
             os.close(fd)
     return removed
+
+
+def _remove_orphans() -> int:
+    """Old ``fastrtps_*`` files whose ``_el`` lock file is gone: nobody can own them any more
+    (a live participant keeps its ``_el``, and the sweep below removes both together)."""
+    removed = 0
+    now = time.time()
+    for path in SHM_DIR.glob("fastrtps_*"):
+        if path.name.endswith("_el") or (SHM_DIR / f"{path.name}_el").exists():
+            continue
+        try:
+            if now - path.stat().st_mtime < _STALE_AFTER_S:
+                continue
+            path.unlink()
+        except OSError:
+            continue
+        (SHM_DIR / f"sem.{path.name}_mutex").unlink(missing_ok=True)
+        removed += 1
+    return removed
+
+
+# Fast DDS's port mapping (RTPS spec defaults): domain d, participant p.
+_PORT_BASE, _DOMAIN_GAIN, _PARTICIPANT_GAIN = 7400, 250, 2
+MAX_DOMAIN_ID = 232
+"""The largest domain whose Fast DDS ports fit in 16 bits."""
+PRIVATE_DOMAINS = range(101, MAX_DOMAIN_ID + 1)
+"""Where ``private_domain`` looks (0, the default, and the low ids users pick are left alone)."""
+_PARTICIPANTS_CHECKED = 4
+
+
+def domain_in_use(domain: int) -> bool:
+    """Some DDS participant on this host holds one of the first unicast ports of ``domain``."""
+    for participant in range(_PARTICIPANTS_CHECKED):
+        metatraffic = _PORT_BASE + _DOMAIN_GAIN * domain + 10 + _PARTICIPANT_GAIN * participant
+        for port in (metatraffic, metatraffic + 1):
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+                try:
+                    probe.bind(("0.0.0.0", port))
+                except OSError:
+                    return True
+    return False
+
+
+_held_locks: dict[str, int] = {}
+
+
+def claim_domain(domain: int, purpose: str) -> bool:
+    """Hold this host's lock on ``domain`` for ``purpose`` (``runtime``, ``private``) for the
+    rest of the process's life; False when another process holds it. Unlike the ROS graph,
+    which can take seconds to show a participant, a lock answers at once."""
+    name = f"visual-odom-{purpose}-domain-{domain}.lock"
+    if name in _held_locks:
+        return True
+    try:
+        fd = os.open(Path(tempfile.gettempdir()) / name, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:  # another user's lock file: the graph check still applies
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return False
+    _held_locks[name] = fd
+    return True
+
+
+def private_domain() -> int:
+    """A ``ROS_DOMAIN_ID`` nobody on this host uses, reserved for this process's life.
+
+    A domain counts as free when no participant holds its ports and no other visual-odom
+    process holds its lock (two evals starting together would otherwise pick the same)."""
+    count = len(PRIVATE_DOMAINS)
+    first = os.getpid() % count
+    for k in range(count):
+        domain = PRIVATE_DOMAINS[(first + k) % count]
+        if not domain_in_use(domain) and claim_domain(domain, "private"):
+            return domain
+    raise VisualOdomError(
+        f"no free ROS_DOMAIN_ID between {PRIVATE_DOMAINS[0]} and {PRIVATE_DOMAINS[-1]} on this host; "
+        "stop some ROS 2 processes and try again"
+    )
 
 
 def exit_process(code: int) -> None:
