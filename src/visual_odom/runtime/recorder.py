@@ -14,8 +14,10 @@ from ..types import StampedPose
 class Recorder:
     """Collects estimates and ground truth, both keyed by the stamp of the frame they belong to."""
 
-    def __init__(self) -> None:
+    def __init__(self, ros_domain_id: int | None = None) -> None:
         self._lock = threading.Lock()
+        self.ros_domain_id = ros_domain_id
+        """The ROS_DOMAIN_ID the run used (``run.json`` says it)."""
         self._clear()
 
     def _clear(self) -> None:
@@ -35,6 +37,8 @@ class Recorder:
         """Frames that lockstep let go without an estimate (the timeout ran out)."""
         self.estimates: dict[int, StampedPose] = {}
         self.ground_truth: dict[int, StampedPose] = {}
+        self.estimates_refused = 0
+        """Estimates whose stamp is of no frame published in this pass."""
         self._started = time.monotonic()
 
     def add_frame(self, stamp_ns: int) -> None:
@@ -52,10 +56,16 @@ class Recorder:
         with self._lock:
             return stamp_ns in self.estimated_at
 
-    def add_estimate(self, position: StampedPose) -> None:
+    def add_estimate(self, position: StampedPose) -> bool:
+        """Keep an estimate of a frame published in this pass; False (and nothing kept) for
+        any other stamp: another runtime's frame, or one from before a restart."""
         with self._lock:
+            if position.stamp_ns not in self.published_at:
+                self.estimates_refused += 1
+                return False
             self.estimates[position.stamp_ns] = position
             self.estimated_at.setdefault(position.stamp_ns, time.monotonic())
+            return True
 
     def reset(self) -> None:
         """Forget everything: the source started over."""
@@ -113,7 +123,9 @@ class Recorder:
                 "frames_with_estimate": estimated,
                 "frames_with_ground_truth": len(self.ground_truth),
                 "lockstep_timeouts": self.lockstep_timeouts,
+                "estimates_refused": self.estimates_refused,
                 "duration_s": round(time.monotonic() - self._started, 3),
+                "ros_domain_id": self.ros_domain_id,
             }
 
     def write(self, out_dir: Path) -> None:
@@ -124,4 +136,9 @@ class Recorder:
             truth = [self.ground_truth[s] for s in sorted(self.ground_truth) if s in self.estimates]
         write_tum(out_dir / "estimated.tum", estimates)
         write_tum(out_dir / "groundtruth.tum", truth)
+        self.write_summary(out_dir)
+
+    def write_summary(self, out_dir: Path) -> None:
+        """``run.json`` alone (``eval --out`` writes its trajectories itself)."""
+        out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "run.json").write_text(json.dumps(self.summary(), indent=2) + "\n")

@@ -8,14 +8,18 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import IO
 
 from ..errors import StudentCodeError
 from .controls import StudentState, StudentStatus
 from .student_main import RUNTIME_PID_ENV
 
 _STOP_GRACE_S = 5.0
+MAX_LINE_CHARS = 2000
+"""A longer line of the student's output is cut here and ends with "…": a print without
+newlines at 5 MB/s grew the runtime by 250 MB (and the page by as much) before this."""
 
 
 def check_student_file(path: str | Path) -> Path:
@@ -30,6 +34,23 @@ def check_student_file(path: str | Path) -> Path:
             f"{path.name}:{err.lineno}: SyntaxError: {err.msg}; fix the file and run again"
         ) from err
     return path
+
+
+def bounded_lines(stream: IO[str], limit: int = MAX_LINE_CHARS) -> Iterator[str]:
+    """The stream's lines without their newline, each cut to ``limit`` characters plus "…";
+    never more than ``limit + 1`` characters in memory, however long a line is."""
+    cutting = False
+    while chunk := stream.readline(limit + 1):
+        ended = chunk.endswith("\n")
+        if cutting:  # the rest of a line already shown
+            cutting = not ended
+            continue
+        text = chunk[:-1] if ended else chunk
+        if len(text) > limit:
+            yield text[:limit] + "…"
+            cutting = not ended
+        else:
+            yield text
 
 
 class StudentProcess:
@@ -70,12 +91,14 @@ class StudentProcess:
                 start_new_session=True,  # its own process group: stopped as a whole, no orphans
                 env={**os.environ, RUNTIME_PID_ENV: str(os.getpid())},
             )
-            threading.Thread(target=self._pump, args=(self._process,), name="student-output", daemon=True).start()
+            threading.Thread(
+                target=self._pump, args=(self._process,), name="student-output", daemon=True
+            ).start()
 
     def _pump(self, process: subprocess.Popen[str]) -> None:
         assert process.stdout is not None
-        for line in process.stdout:
-            self._on_line(line.rstrip("\n"))
+        for line in bounded_lines(process.stdout):
+            self._on_line(line)
         code = process.wait()
         if process is not self._process:  # an earlier run, replaced by a restart
             return
