@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import math
+import os
+import signal
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -18,11 +23,12 @@ from rclpy.utilities import try_shutdown as rclpy_try_shutdown
 from .bagtools import format_info, kitti_to_bag
 from .bundled import DEMO_SEQUENCE, REFERENCE
 from .bus import topics
-from .bus.dds import configure_middleware
+from .bus.dds import MAX_DOMAIN_ID, claim_domain, configure_middleware, domain_in_use, private_domain
 from .calibration import load_calibration
 from .errors import VisualOdomError
 from .evaluation import scoring as evaluation
 from .odometer import PROG, OdometerNode, parameter_overrides_from
+from .runtime.playback import check_rate
 from .runtime.runtime import Runtime
 from .runtime.student import check_student_file
 from .sources import FrameSource, open_source
@@ -45,6 +51,89 @@ class SourceOptions(NamedTuple):
     fps: float | None = None
 
 
+def check_source_options(options: SourceOptions) -> None:
+    """Every input option's value, before anything starts (one clear error, nothing left behind)."""
+    check_rate(options.rate)
+    if options.fps is not None and not (options.fps > 0 and math.isfinite(options.fps)):
+        raise VisualOdomError(f"--fps must be a positive number of frames per second, got {options.fps}")
+    if sum((options.bag is not None, options.video is not None, options.live)) != 1:
+        raise VisualOdomError("give exactly one input: --bag BAG, --video FILE or --live")
+
+
+def check_port(port: int) -> None:
+    if not 0 <= port <= 65535:
+        raise VisualOdomError(
+            f"--port must be between 0 (any free port) and 65535, got {port}; try --port 8080"
+        )
+
+
+def check_frames(frames: int | None) -> None:
+    if frames is not None and frames < 1:
+        raise VisualOdomError(f"--frames must be a positive number of frames, got {frames}")
+
+
+def refuse_other_runtimes(runtime: Runtime) -> None:
+    """Refuse to run beside another runtime on our domain (each would take the other's
+    estimates and feed its frames to the other's student); say how to pick another domain."""
+    domain = runtime.context.get_domain_id()
+    if claim_domain(domain, "runtime"):
+        others = runtime.other_runtimes()
+        if not others:
+            return
+    else:
+        others = ["another visual-odom process on this host"]
+    free = next((d for d in range(domain + 1, MAX_DOMAIN_ID + 1) if not domain_in_use(d)), None)
+    choice = f"ROS_DOMAIN_ID={free} visual-odom ..." if free is not None else "ROS_DOMAIN_ID=N with a free N"
+    raise VisualOdomError(
+        f"another visual-odom runtime ({', '.join(others)}) is publishing {topics.IMAGE_RAW.name} on "
+        f"ROS_DOMAIN_ID={domain}; two on one domain mix their frames and estimates: stop it, or start "
+        f"this one on another domain ({choice})"
+    )
+
+
+def _announce_domain(runtime: Runtime) -> None:
+    domain = runtime.context.get_domain_id()
+    reach = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    log.info(
+        "ROS 2 nodes reach this runtime with: ROS_DOMAIN_ID=%d ROS_AUTOMATIC_DISCOVERY_RANGE=%s",
+        domain,
+        reach,
+    )
+
+
+@contextlib.contextmanager
+def _on_private_domain() -> Iterator[int]:
+    """``ROS_DOMAIN_ID`` set to a free domain of our own (the student's process inherits it)
+    for the duration; the user's value afterwards."""
+    user_domain = os.environ.get("ROS_DOMAIN_ID")
+    domain = private_domain()
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    try:
+        yield domain
+    finally:
+        if user_domain is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = user_domain
+
+
+@contextlib.contextmanager
+def _stop_signals_deferred() -> Iterator[None]:
+    """While the results are written: a second Ctrl-C or SIGTERM must not cut that short (the
+    clean-up it would interrupt is bounded: at most a few seconds)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    for signum in previous:
+        signal.signal(signum, lambda *_: log.info("stopping already; writing the results first"))
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
 def info(bag: Path) -> int:
     print(format_info(bag))
     return 0
@@ -59,6 +148,7 @@ def kitti2bag(seq_dir: Path, out_bag: Path, frames: int | None = None) -> int:
 
 def play(bag: Path, rate: float = 1.0, loop: bool = False, start_s: float = 0.0) -> int:
     """Publish a bag's topics live with their recorded QoS, like ``ros2 bag play``."""
+    check_rate(rate)
     source = open_source(bag=bag, start_s=start_s)
     runtime = Runtime(source, rate=rate, loop=loop, bridge=False)
     log.info("playing %s at rate %g%s; Ctrl-C stops", bag, rate, ", looping" if loop else "")
@@ -76,14 +166,19 @@ def run(
     host: str = "127.0.0.1",
     port: int = 8080,
 ) -> int:
-    """Run the student's file (or nothing: ``serve``) against the chosen input."""
+    """Run the student's file (or nothing: ``serve``) against the chosen input.
+
+    Refuses to start beside another runtime on the same ``ROS_DOMAIN_ID``. Headless, it ends
+    when the input ends or the student's process does; a headless lockstep run in which some
+    frames got no estimate exits 1 and says how many."""
+    check_source_options(options)
+    if gui:
+        check_port(port)
     student_path = check_student_file(student_file) if student_file is not None else None
     calib = load_calibration(options.calib) if options.calib is not None else None
     source: FrameSource | None = None
     if not options.live:
         source = open_source(bag=options.bag, video=options.video, fps=options.fps)
-    elif options.bag is not None or options.video is not None:
-        raise VisualOdomError("give exactly one input: --bag BAG, --video FILE or --live")
     runtime = Runtime(
         source,
         calib=calib,
@@ -92,7 +187,14 @@ def run(
         lockstep=lockstep,
         student_path=student_path,
         student_args=student_args,
+        give_up=lockstep and not gui,
     )
+    try:
+        refuse_other_runtimes(runtime)
+    except VisualOdomError:
+        runtime.close()  # nothing ran: nothing to write
+        raise
+    _announce_domain(runtime)
     viewer = None
     try:
         if gui:
@@ -102,11 +204,14 @@ def run(
             print(f"visual-odom viewer: {viewer.url}", flush=True)
         code = _serve_until_done(runtime, keep_serving=gui)
     finally:
-        if viewer is not None:
-            viewer.close()
-        runtime.close()  # nothing arrives after this: what is written is what is summarised
-        if out is not None:
-            runtime.recorder.write(out)
+        with _stop_signals_deferred():
+            try:
+                if viewer is not None:
+                    viewer.close()
+            finally:
+                runtime.close()  # nothing arrives after this: what is written is what is summarised
+                if out is not None:
+                    runtime.recorder.write(out)
         summary = runtime.recorder.summary()
         log.info(
             "processed %d frames from %s, %d with an estimate%s",
@@ -117,7 +222,23 @@ def run(
         )
     if student_path is not None and runtime.student_status().state == "crashed":
         return 1
+    if code == 0 and lockstep and not gui and student_path is not None:
+        _check_complete(summary, runtime.source_status().frame_count)
     return code
+
+
+def _check_complete(summary: dict[str, object], frame_count: int | None) -> None:
+    """An incomplete result is a failure: fewer frames estimated than the input holds."""
+    published, estimated = summary["frames_published"], summary["frames_with_estimate"]
+    assert isinstance(published, int) and isinstance(estimated, int)
+    total = frame_count if frame_count is not None else published
+    if total == 0:
+        raise VisualOdomError("no frame was published: the input holds no frame that can be decoded")
+    if estimated < total:
+        raise VisualOdomError(
+            f"incomplete result: {estimated} of {total} frames have an estimate "
+            f"({published} published); see the student's output above"
+        )
 
 
 def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
@@ -125,8 +246,10 @@ def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
     130 when a headless run is interrupted."""
     try:
         runtime.start()
-        while not runtime.playback.finished.wait(timeout=0.5):
-            pass
+        while not runtime.playback.finished.wait(timeout=0.2):
+            if not keep_serving and runtime.student_gone():
+                log.info("the student code has ended; stopping")
+                return 0
         if runtime.playback.error is not None and not keep_serving:
             raise runtime.playback.error  # the viewer keeps serving: another source can be picked
         runtime.wait_for_estimate_of_last_frame(END_OF_INPUT_GRACE_S)
@@ -155,27 +278,46 @@ def evaluate(
     json_out: Path | None = None,
     out: Path | None = None,
 ) -> int:
-    """Run a solution in lockstep on a bag, headless, and score its trajectory."""
+    """Run a solution in lockstep on a bag, headless, and score its trajectory.
+
+    It runs on a private ``ROS_DOMAIN_ID`` it picks itself (a free one; ``run.json`` with
+    ``--out`` says which), so nothing else on the machine reaches its solution or its estimates.
+    It gives up when the solution answers none of several frames in a row, and exits 1 (after
+    printing the scores) when fewer frames have an estimate than the bag holds."""
+    check_frames(frames)
     student_path = check_student_file(solution)
     intrinsics = load_calibration(calib) if calib is not None else None
     source = open_source(bag=bag, max_frames=frames)
     if not source.has_ground_truth:
-        raise VisualOdomError(f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)")
-    runtime = Runtime(source, calib=intrinsics, lockstep=True, student_path=student_path, student_args=("--scale", scale))
-    started = time.monotonic()
-    try:
-        code = _serve_until_done(runtime, keep_serving=False)
-    finally:
-        wall_s = time.monotonic() - started
-        runtime.close()
+        source.close()
+        raise VisualOdomError(
+            f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)"
+        )
+    with _on_private_domain():
+        runtime = Runtime(
+            source,
+            calib=intrinsics,
+            lockstep=True,
+            student_path=student_path,
+            student_args=("--scale", scale),
+            give_up=True,
+        )
+        started = time.monotonic()
+        try:
+            code = _serve_until_done(runtime, keep_serving=False)
+        finally:
+            wall_s = time.monotonic() - started
+            with _stop_signals_deferred():
+                runtime.close()
     if code != 0:
         return code
     estimated, truth, with_orientation = runtime.recorder.paired()
+    frames_total = source.frame_count if source.frame_count is not None else runtime.recorder.frames_published
     values = evaluation.score(
         estimated,
         truth,
         with_orientation=with_orientation,
-        frames_total=runtime.recorder.frames_published,
+        frames_total=frames_total,
         time_per_frame_ms=runtime.recorder.time_per_frame_ms(),
         wall_s=wall_s,
     )
@@ -186,8 +328,10 @@ def evaluate(
         json_out.write_text(json.dumps(values, indent=2) + "\n")
     if out is not None:
         evaluation.write_report(out, estimated, truth)
+        runtime.recorder.write_summary(out)
     if runtime.student_status().state == "crashed":
         return 1
+    _check_complete(runtime.recorder.summary(), frames_total)
     return 0
 
 

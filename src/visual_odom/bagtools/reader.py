@@ -7,7 +7,7 @@ this module adds the bag-folder lookup, rclpy QoS profiles and one-line ``BagErr
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable
 from pathlib import Path
 from types import TracebackType
 from typing import NamedTuple
@@ -197,7 +197,7 @@ class BagReader:
 
     def messages(
         self, topics: Iterable[str] | None = None, start_ns: int | None = None
-    ) -> Iterator[tuple[BagTopic, int, bytes]]:
+    ) -> Generator[tuple[BagTopic, int, bytes], None, None]:
         """(topic, log time in ns, raw CDR bytes) in log-time order, from ``start_ns`` on.
 
         ``topics=None`` reads every topic; a name the bag lacks is a ``BagError``, raised here
@@ -213,7 +213,7 @@ class BagReader:
 
     def _iter_messages(
         self, connections: list[Connection], start_ns: int | None
-    ) -> Iterator[tuple[BagTopic, int, bytes]]:
+    ) -> Generator[tuple[BagTopic, int, bytes], None, None]:
         try:
             for conn, log_ns, raw in self._reader.messages(connections, start=start_ns):
                 yield self.topics[conn.topic], log_ns, raw

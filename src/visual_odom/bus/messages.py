@@ -5,8 +5,12 @@ The readers take rclpy and rosbags message objects alike (they only read attribu
 
 from __future__ import annotations
 
+import logging
+import math
+
 import numpy as np
 from geometry_msgs.msg import Pose
+from rclpy.node import Node
 
 from ..geometry import quat_xyzw_from_rotation
 from ..types import StampedPose, stamp_to_ns
@@ -32,3 +36,46 @@ def pose_message(pose: np.ndarray) -> Pose:
     o = msg.orientation
     o.x, o.y, o.z, o.w = quat_xyzw_from_rotation(pose[:3, :3])
     return msg
+
+
+class FiniteMessages:
+    """Positions from the bus (estimates, ground truth), refusing those with a NaN or infinite value.
+
+    Any node on the domain may publish on these topics; a refused message is logged once
+    per publishing node the graph shows (rclpy's message info names no publisher), so a rogue
+    node publishing NaN at 1 kHz costs one line, not a log full of them.
+    """
+
+    def __init__(self, node: Node, topic_name: str, log: logging.Logger) -> None:
+        self._node = node
+        self._topic_name = topic_name
+        self._log = log
+        self._reported: set[str] = set()
+        self.refused = 0
+
+    def point(self, msg: object) -> StampedPose | None:
+        """A PointStamped as a StampedPose, or None (logged) when it is not finite."""
+        return self._checked(point_to_stamped(msg))
+
+    def pose(self, msg: object) -> StampedPose | None:
+        """A PoseStamped as a StampedPose, or None (logged) when it is not finite."""
+        return self._checked(pose_to_stamped(msg))
+
+    def _checked(self, value: StampedPose) -> StampedPose | None:
+        if all(math.isfinite(v) for v in (*value.xyz, *value.quat_xyzw)):
+            return value
+        self.refused += 1
+        publishers = {
+            f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+            for info in self._node.get_publishers_info_by_topic(self._topic_name)
+        }
+        new = publishers - self._reported
+        if new or not self._reported:
+            self._reported |= publishers or {"?"}
+            self._log.warning(
+                "%s: ignoring messages with non-finite values (%s) from %s; logged once per publisher",
+                self._topic_name,
+                ", ".join(f"{v:g}" for v in value.xyz),
+                ", ".join(sorted(new or publishers)) or "an unknown publisher",
+            )
+        return None

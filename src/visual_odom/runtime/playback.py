@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -15,9 +16,13 @@ from ..types import Frame
 log = logging.getLogger(__name__)
 
 
-def _check_rate(rate: float) -> None:
-    if not rate > 0:
+def check_rate(rate: float) -> None:
+    if not (rate > 0 and math.isfinite(rate)):
         raise VisualOdomError(f"the playback rate must be positive, got {rate}; try --rate 1")
+
+
+class GateClosed(VisualOdomError):
+    """Raised by a gate to end the pass for good; whoever gave the gate reports it."""
 
 
 class Playback:
@@ -32,7 +37,7 @@ class Playback:
         loop: bool = False,
         gate: Callable[[Frame], None] | None = None,
     ) -> None:
-        _check_rate(rate)
+        check_rate(rate)
         self.source = source
         self._emit = emit
         self._gate = gate
@@ -67,7 +72,7 @@ class Playback:
         self._change(paused=False)
 
     def set_rate(self, rate: float) -> None:
-        _check_rate(rate)
+        check_rate(rate)
         self._change(rate=rate)
 
     def set_loop(self, loop: bool) -> None:
@@ -97,6 +102,11 @@ class Playback:
         return self._generation
 
     @property
+    def running(self) -> bool:
+        """The walk's thread is alive (it ends only with ``stop``)."""
+        return self._thread.is_alive()
+
+    @property
     def rate_hz(self) -> float:
         return self._measured_rate_hz
 
@@ -112,7 +122,8 @@ class Playback:
             except VisualOdomError as err:
                 if self._stopped:  # the source was closed under us: that is the stop
                     return
-                log.error("%s: %s", source.name, err)
+                if not isinstance(err, GateClosed):
+                    log.error("%s: %s", source.name, err)
                 self.error, completed = err, True
             with self._wake:
                 if self._stopped:

@@ -23,12 +23,12 @@ from sensor_msgs.msg import CameraInfo
 from ..bus import topics
 from ..bus.dds import configure_middleware
 from ..bus.images import encode_image
-from ..bus.messages import point_to_stamped, pose_to_stamped
+from ..bus.messages import FiniteMessages
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import SourceStatus, StudentStatus
-from .playback import Playback
+from .playback import GateClosed, Playback
 from .recorder import Recorder
 from .student import StudentProcess
 
@@ -38,9 +38,21 @@ LOCKSTEP_TIMEOUT_S = 10.0
 SUBSCRIBER_WAIT_S = 30.0
 DISCOVERY_SETTLE_S = 1.0
 IN_FLIGHT_S = 1.0
+PEER_DISCOVERY_S = 1.0
+"""How long ``other_runtimes`` listens for another runtime on the domain. Measured here, three
+probes of a running ``serve``: in the graph after 0.0, 0.0 and 2.4 s; a runtime on this host is
+caught at once by its lock (``claim_domain``), so this wait is for those on other hosts."""
+GIVE_UP_TIMEOUTS = 3
+"""Lockstep gives up after this many frame timeouts in a row with no estimate at all."""
 
 
-def resolve_intrinsics(source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None) -> CameraIntrinsics:
+class LockstepGaveUp(GateClosed):
+    """The solution answered none of several frames in a row: waiting on would take hours."""
+
+
+def resolve_intrinsics(
+    source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None
+) -> CameraIntrinsics:
     """The bag's camera_info, else ``--calib``, else the exercise's KITTI matrix for bags and
     live topics, else (video) an estimate from the frame size."""
     if source.intrinsics is not None:
@@ -62,7 +74,20 @@ def camera_info_message(intrinsics: CameraIntrinsics) -> CameraInfo:
     msg.d = [0.0] * 5
     msg.k = [float(v) for v in intrinsics.matrix.reshape(-1)]
     msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    msg.p = [intrinsics.fx, 0.0, intrinsics.cx, 0.0, 0.0, intrinsics.fy, intrinsics.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    msg.p = [
+        intrinsics.fx,
+        0.0,
+        intrinsics.cx,
+        0.0,
+        0.0,
+        intrinsics.fy,
+        intrinsics.cy,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+    ]
     return msg
 
 
@@ -86,14 +111,19 @@ class Runtime:
         student_path: Path | None = None,
         student_args: tuple[str, ...] = (),
         lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S,
+        give_up: bool = False,
     ) -> None:
+        """``give_up``: in lockstep, end the input with ``LockstepGaveUp`` once the solution has
+        let ``GIVE_UP_TIMEOUTS`` frames in a row time out (batch runs; a viewer waits on)."""
         configure_middleware()
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("visual_odom_runtime", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.recorder = Recorder()
+        self.recorder = Recorder(ros_domain_id=self.context.get_domain_id())
+        self._give_up = give_up
+        self._timeouts_in_a_row = 0
         self._calib = calib
         self._bridge = bridge
         self._lockstep_timeout_s = lockstep_timeout_s
@@ -102,23 +132,53 @@ class Runtime:
         self._passthrough: dict[str, object] = {}
         self._estimate_arrived = threading.Condition()
         self._intrinsics: CameraIntrinsics | None = None
-        self._image_pub = topics.IMAGE_RAW.publisher(self.node)
-        self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node)
+        # `play` (no bridge) offers no frames of its own: a runtime beside it sees no rival.
+        self._image_pub = topics.IMAGE_RAW.publisher(self.node) if bridge else None
+        self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node) if bridge else None
+        self._points = FiniteMessages(self.node, topics.ESTIMATED_POINT.name, log)
+        self._poses = FiniteMessages(self.node, topics.ESTIMATED_POSE.name, log)
         topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
         topics.ESTIMATED_POSE.subscription(self.node, self._on_estimated_pose)
-        topics.PROCESSING_TIME.subscription(self.node, lambda msg: self.recorder.add_processing_time(msg.data))
+        topics.PROCESSING_TIME.subscription(
+            self.node, lambda msg: self.recorder.add_processing_time(msg.data)
+        )
         if source is None:
             source = open_source(live=True, node=self.node)
         self._add_source(source)
-        self.playback = Playback(source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None)
+        self.playback = Playback(
+            source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None
+        )
         self.student = (
-            StudentProcess(student_path, self._console_line, self._student_exited, student_args) if student_path else None
+            StudentProcess(student_path, self._console_line, self._student_exited, student_args)
+            if student_path
+            else None
         )
         self._spin_thread = threading.Thread(target=self.executor.spin, name="runtime-executor", daemon=True)
 
     # --- life cycle
+    def other_runtimes(self, listen_s: float = PEER_DISCOVERY_S) -> list[str]:
+        """Nodes of other runtimes on our domain: those publishing frames on
+        ``/visual_odom/image_raw`` (each runtime takes every estimate there and each student
+        every runtime's frames, so two on one domain corrupt each other's results)."""
+        self._spin_thread_start()
+        own = (self.node.get_name(), self.node.get_namespace())
+        deadline = time.monotonic() + listen_s
+        while True:
+            others = sorted(
+                f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                for info in self.node.get_publishers_info_by_topic(topics.IMAGE_RAW.name)
+                if (info.node_name, info.node_namespace) != own
+            )
+            if others or time.monotonic() >= deadline:
+                return others
+            time.sleep(0.05)  # rclpy offers no event for a new publisher in the graph
+
+    def _spin_thread_start(self) -> None:
+        if not self._spin_thread.is_alive() and self._spin_thread.ident is None:
+            self._spin_thread.start()
+
     def start(self) -> None:
-        self._spin_thread.start()
+        self._spin_thread_start()
         if self.student is not None:
             self.student.start()
             self._wait_for_frame_subscriber()
@@ -139,19 +199,36 @@ class Runtime:
     def _student_listens(self) -> bool:
         """Some other node (not ours: the viewer shares it) subscribes to an input topic, and
         our publisher has matched every subscriber the graph shows there."""
-        publishers = {topics.IMAGE_RAW.name: self._image_pub, **self._passthrough}
+        publishers = {
+            **({topics.IMAGE_RAW.name: self._image_pub} if self._image_pub else {}),
+            **self._passthrough,
+        }
         for name, publisher in publishers.items():
             readers = self.node.get_subscriptions_info_by_topic(name)
-            foreign = [r for r in readers if (r.node_name, r.node_namespace) != (self.node.get_name(), self.node.get_namespace())]
+            foreign = [
+                r
+                for r in readers
+                if (r.node_name, r.node_namespace) != (self.node.get_name(), self.node.get_namespace())
+            ]
             if foreign and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
                 return True
         return False
 
     def close(self) -> None:
+        """Stop everything. The playback thread ends before any source closes under it (a bag's
+        sqlite connection closed while that thread reads it aborted the process); only a live
+        source, which blocks that thread while it waits for frames, is closed first."""
         self.playback.stop(join=False)
-        for source in self._sources.values():  # unblocks a live source waiting for frames
-            source.close()
+        for source in self._sources.values():
+            if source.kind == "live":
+                source.close()
         self.playback.stop()
+        if self.playback.running:
+            log.warning("playback did not stop in time; leaving its source open")
+        else:
+            for source in self._sources.values():
+                if source.kind != "live":
+                    source.close()
         if self.student is not None:
             self.student.stop()
         self.executor.shutdown(timeout_sec=2)
@@ -175,11 +252,13 @@ class Runtime:
             self._passthrough[name].publish(raw)  # type: ignore[attr-defined]
         if item.ground_truth is not None:
             self.recorder.add_ground_truth(item.ground_truth)
-        if item.frame is not None and self._bridge:
+        if item.frame is not None and self._image_pub is not None:
             if item.frame.number == 0:
                 self._publish_intrinsics(item.frame)
             self.recorder.add_frame(item.frame.stamp_ns)
-            self._image_pub.publish(encode_image(item.frame.image, item.frame.stamp_ns, topics.CAMERA_FRAME_ID))
+            self._image_pub.publish(
+                encode_image(item.frame.image, item.frame.stamp_ns, topics.CAMERA_FRAME_ID)
+            )
 
     def _publish_intrinsics(self, first: Frame) -> None:
         intrinsics = resolve_intrinsics(self.playback.source, self._calib, first)
@@ -189,21 +268,41 @@ class Runtime:
             self._intrinsics = intrinsics
             msg = camera_info_message(intrinsics)
             msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(first.stamp_ns)
+            assert self._camera_info_pub is not None  # frames go out, so it exists
             self._camera_info_pub.publish(msg)
 
     def _on_estimate(self, msg: object) -> None:
-        self.recorder.add_estimate(point_to_stamped(msg))
+        estimate = self._points.point(msg)
+        if estimate is None or not self.recorder.add_estimate(estimate):
+            return
         with self._estimate_arrived:
             self._estimate_arrived.notify_all()
 
     def _on_estimated_pose(self, msg: object) -> None:
-        self.recorder.add_orientation(pose_to_stamped(msg))
+        pose = self._poses.pose(msg)
+        if pose is not None:
+            self.recorder.add_orientation(pose)
 
     def _wait_for_estimate(self, frame: Frame) -> None:
         """Lockstep: hold the next frame until the student estimated this one (or timeout)."""
-        if self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s) == "timeout":
-            self.recorder.lockstep_timeouts += 1
-            log.warning("lockstep: no estimate for frame %d within %.0f s; going on", frame.number, self._lockstep_timeout_s)
+        outcome = self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s)
+        if outcome != "timeout":
+            self._timeouts_in_a_row = 0 if outcome == "arrived" else self._timeouts_in_a_row
+            return
+        self.recorder.lockstep_timeouts += 1
+        self._timeouts_in_a_row += 1
+        if self._give_up and self._timeouts_in_a_row >= GIVE_UP_TIMEOUTS:
+            waited = self._timeouts_in_a_row * self._lockstep_timeout_s
+            raise LockstepGaveUp(
+                f"no estimate on {topics.ESTIMATED_POINT.name} for {self._timeouts_in_a_row} frames in a row "
+                f"({waited:.0f} s, up to frame {frame.number}); giving up: make your code call "
+                "WebGUI.showEstimatedPoint (or publish a PointStamped stamped like the frame) for every frame"
+            )
+        log.warning(
+            "lockstep: no estimate for frame %d within %.0f s; going on",
+            frame.number,
+            self._lockstep_timeout_s,
+        )
 
     def wait_for_estimate_of_last_frame(self, timeout_s: float) -> None:
         if self.recorder.last_frame_stamp is not None:
@@ -226,6 +325,10 @@ class Runtime:
                 self._estimate_arrived.wait(timeout=min(remaining, 0.1))
         return "arrived"
 
+    def student_gone(self) -> bool:
+        """Our student process has ended (and its last messages have had time to arrive)."""
+        return self.student is not None and not self._student_may_answer()
+
     def _student_may_answer(self) -> bool:
         """Our student process runs (or has just exited: its last messages may be in flight);
         without one of ours, a node started elsewhere may answer."""
@@ -246,7 +349,9 @@ class Runtime:
         if code == 0:
             message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
         else:
-            message = f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
+            message = (
+                f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
+            )
         log.log(logging.WARNING if code else logging.INFO, message)
         for listener in list(self._console_listeners):
             listener(f"[visual-odom] {message}")

@@ -7,8 +7,10 @@ from pathlib import Path
 
 from ..bagtools import BagReader
 from ..bus import topics
+from ..bus.images import image_to_bgr
 from ..bus.messages import pose_to_stamped
 from ..calibration import intrinsics_from_camera_info
+from ..errors import BagError, ImageEncodingError
 from ..types import CameraIntrinsics
 from ._base import ImageFrames, PassthroughTopic, SourceItem, SourceKind
 
@@ -32,6 +34,28 @@ class BagSource:
             PassthroughTopic(topic.name, topic.msgtype, topic.qos) for topic in self.reader.topics.values()
         ]
         self.intrinsics = self._recorded_intrinsics()
+        self._check_first_frame()
+
+    def _check_first_frame(self) -> None:
+        """A bag with no frame, or whose first frame cannot be decoded, is refused at once
+        (rather than running a student on nothing, which ended in "success" or a HAL error)."""
+        name = topics.KITTI_IMAGE.name
+        messages = self.reader.messages([name])
+        try:
+            first = next(messages, None)
+            if first is None:
+                raise BagError(
+                    f"{self.reader.path} holds no message on {name}; record some frames or pick another bag"
+                )
+            try:
+                image_to_bgr(self.reader.deserialize(first[2], self.image_topic.msgtype))
+            except ImageEncodingError as err:
+                raise BagError(f"{self.reader.path}: the frames on {name} cannot be decoded: {err}") from err
+        except BagError:
+            messages.close()
+            self.reader.close()
+            raise
+        messages.close()
 
     def _recorded_intrinsics(self) -> CameraIntrinsics | None:
         info = topics.KITTI_CAMERA_INFO
