@@ -11,7 +11,7 @@ import viser.transforms as vtf
 
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
 from visual_odom.trajectory.metrics import ate_sim3_rmse_m
-from visual_odom.viewer._controls import UploadFolder, sanitized_filename, upload_problem
+from visual_odom.viewer._controls import UploadFolder, page_name, sanitized_filename, upload_problem
 from visual_odom.viewer._panels import (
     ConsolePanel,
     Rates,
@@ -53,9 +53,10 @@ def test_a_similarity_moved_to_the_display_frame_maps_display_points_the_same_wa
     np.testing.assert_allclose(got, expected, atol=1e-9)
 
 
-def test_a_stamp_going_back_starts_a_new_run_and_an_equal_stamp_replaces_the_newest_point() -> None:
+def test_a_stale_estimate_never_resets_the_run_but_the_source_going_back_does() -> None:
     store = TrajectoryStore()
     for k in range(5):
+        store.add_frame(k * SEC)
         store.add_estimate(k * SEC, (float(k), 0.0, 0.0))
     first = store.read_estimate(0)
     assert len(first.positions) == 5
@@ -63,10 +64,18 @@ def test_a_stamp_going_back_starts_a_new_run_and_an_equal_stamp_replaces_the_new
     again = store.read_estimate(0)
     assert again.generation == first.generation and len(again.positions) == 5
     assert again.positions[-1, 0] == 9.0
-    store.add_estimate(1 * SEC, (0.5, 0.0, 0.0))  # the source restarted
+    store.add_estimate(1 * SEC, (0.5, 0.0, 0.0))  # stale: another node's, or ahead of the restart
+    stale = store.read_estimate(0)
+    assert stale.generation == first.generation and len(stale.positions) == 5
+    assert store.stale_estimates == 1
+    store.add_frame(1 * SEC)  # the source restarted at that stamp: the kept estimate is of the new pass
     restarted = store.read_estimate(0)
     assert restarted.generation != first.generation
     np.testing.assert_array_equal(restarted.positions, [[0.5, 0.0, 0.0]])
+    store.add_ground_truth(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    store.add_ground_truth(3 * SEC, (0.0, 0.0, 3.0), (0.0, 0.0, 0.0, 1.0))
+    store.add_ground_truth(2 * SEC, (0.0, 0.0, 2.0), (0.0, 0.0, 0.0, 1.0))  # the truth goes back too
+    assert store.counts() == (1, 0)
 
 
 def test_estimates_pair_with_ground_truth_by_stamp_whatever_arrives_first() -> None:
@@ -140,7 +149,9 @@ def test_a_polyline_is_chunked_and_only_its_open_chunk_is_sent_again(server) -> 
     store.add_estimate(1000 * SEC, (0.0, 0.0, 0.0))
     line.update(store.read_estimate(line.next_read_start()))
     np.testing.assert_allclose(_sent_segments(line)[-1][-1, 1], [0.0, 0.0, 0.0])
-    # A new run clears the old chunks.
+    # A new run (the source started again) clears the old chunks.
+    store.add_frame(1000 * SEC)
+    store.add_frame(0)
     store.add_estimate(0, (1.0, 2.0, 3.0))
     line.update(store.read_estimate(line.next_read_start()))
     line.update(store.read_estimate(line.next_read_start()))
@@ -221,21 +232,41 @@ def test_the_console_keeps_the_last_lines_escaped(server) -> None:  # type: igno
     assert "&lt;b&gt;three&lt;/b&gt;" in console._html.content and "one" not in console._html.content
 
 
+def test_the_console_caps_each_line_and_its_total_size(server) -> None:  # type: ignore[no-untyped-def]
+    console = ConsolePanel(server.gui, max_lines=300, max_line_chars=2000, max_chars=10_000)
+    for _ in range(100):
+        console.add_line("x" * 2**20)  # 100 lines of 1 MB put 104,857,722 characters in the page
+    lines = console.lines()
+    assert all(len(line) == 2001 and line.endswith("…") for line in lines)
+    assert sum(map(len, lines)) <= 10_000 and len(lines) == 4
+    console.flush()
+    assert len(console.shown_html) < 11_000
+
+
 def test_uploaded_names_are_sanitised_and_stored_privately() -> None:
     assert sanitized_filename("../../etc/passwd") == "passwd"
     assert sanitized_filename("C:\\videos\\My Drive (1).MP4") == "My_Drive_1.mp4"
     assert sanitized_filename(".hidden.mkv") == "hidden.mkv"
     assert sanitized_filename("ünïcode vidéo.mov") == "n_code_vid_o.mov"
     folder = UploadFolder()
+    assert folder.names() == []  # nothing made before the first upload
     try:
         assert stat.S_IMODE(folder.path.stat().st_mode) == 0o700
         first = folder.store("../clip.mp4", b"abc")
         second = folder.store("clip.mp4", b"def")
         assert first.parent == folder.path and first.name == "clip.mp4" and second.name == "clip-1.mp4"
         assert stat.S_IMODE(first.stat().st_mode) == 0o600 and second.read_bytes() == b"def"
+        kept = folder.path
     finally:
         folder.close()
-    assert not folder.path.exists()
+    assert not kept.exists()
+
+
+def test_file_names_in_page_messages_are_text() -> None:
+    problem = upload_problem("<img src=x onerror=alert(1)><b>x</b>*y*.txt", 10, 100)
+    assert problem is not None and "<img" not in problem and "<b>" not in problem
+    assert "&lt;img" in problem and "\\*y\\*" in problem
+    assert page_name("a_b [c](d)") == "a\\_b \\[c\\]\\(d\\)"
 
 
 def test_uploads_are_refused_with_a_reason() -> None:

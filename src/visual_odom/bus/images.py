@@ -75,6 +75,13 @@ def image_to_bgr(msg: Any) -> np.ndarray:
     return cv2.cvtColor(pixels, conversion)
 
 
+def image_header(raw: bytes) -> tuple[int, int, int]:
+    """(stamp in ns, width, height) of a raw CDR ``sensor_msgs/msg/Image``, without decoding
+    its pixels (rosbags maps ``data`` onto the buffer: no copy)."""
+    msg: Any = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)
+    return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), int(msg.width), int(msg.height)
+
+
 def decode_image(raw: bytes) -> tuple[int, np.ndarray]:
     """Raw CDR ``sensor_msgs/msg/Image`` -> (stamp in ns, BGR array)."""
     msg: Any = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)

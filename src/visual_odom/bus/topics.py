@@ -65,10 +65,21 @@ class Topic(NamedTuple):
         *,
         raw: bool = False,
         callback_group: CallbackGroup | None = None,
+        newest_only: bool = False,
     ) -> Subscription:
-        """A subscription to this topic with its QoS; ``raw``: the callback gets CDR bytes."""
+        """A subscription to this topic with its QoS; ``raw``: the callback gets CDR bytes;
+        ``newest_only``: a history of one message (a display, which bounds what a publisher of
+        huge messages can make the middleware hold for us)."""
+        qos = self.qos
+        if newest_only:
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=1,
+                reliability=qos.reliability,
+                durability=qos.durability,
+            )
         return node.create_subscription(
-            self.msg_type, self.name, callback, self.qos, raw=raw, callback_group=callback_group
+            self.msg_type, self.name, callback, qos, raw=raw, callback_group=callback_group
         )
 
 

@@ -7,16 +7,19 @@ drives the same runtime.
 
 from __future__ import annotations
 
+import html
 import logging
 import os
 import re
 import shutil
 import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO, NamedTuple
 
 import viser
+from viser import _messages as viser_messages
 
 from ..errors import VisualOdomError
 from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
@@ -25,8 +28,8 @@ from ..sources.video import VIDEO_SUFFIXES
 log = logging.getLogger(__name__)
 
 MAX_UPLOAD_BYTES = 512 * 1024 * 1024
-"""Largest video the page accepts. Viser assembles an upload in memory (and its button keeps the
-newest one), so this bounds the viewer's memory too."""
+"""Largest video the page accepts, refused by the size the browser announces before it sends a
+byte. What is accepted goes to disk part by part (``StreamedUploads``): memory holds one part."""
 _ACCEPT = ",".join(VIDEO_SUFFIXES) + ",video/mp4,video/x-msvideo,video/x-matroska,video/quicktime"
 _NO_SOURCE = "(no source)"
 DOWNLOADS = {"Estimate": "estimated", "Ground truth": "groundtruth"}
@@ -45,14 +48,29 @@ def sanitized_filename(name: str) -> str:
 
 
 class UploadFolder:
-    """A private folder (mode 0700) for uploaded videos, removed by ``close``."""
+    """A private folder (mode 0700) for uploaded videos, made at the first upload (a viewer that
+    fails to start leaves none behind), removed by ``close``."""
 
     def __init__(self) -> None:
-        self.path = Path(tempfile.mkdtemp(prefix="visual-odom-uploads-"))
-        os.chmod(self.path, 0o700)
+        self._path: Path | None = None
+        self._lock = threading.Lock()
 
-    def store(self, name: str, content: bytes) -> Path:
-        """Write ``content`` under a sanitised, unused version of ``name`` (mode 0600)."""
+    @property
+    def path(self) -> Path:
+        with self._lock:
+            if self._path is None:
+                self._path = Path(tempfile.mkdtemp(prefix="visual-odom-uploads-"))
+                os.chmod(self._path, 0o700)
+            return self._path
+
+    def names(self) -> list[str]:
+        """The files kept, by name."""
+        with self._lock:
+            folder = self._path
+        return sorted(p.name for p in folder.iterdir()) if folder is not None else []
+
+    def open(self, name: str) -> tuple[Path, BinaryIO]:
+        """A new file (mode 0600) under a sanitised, unused version of ``name``, open for writing."""
         safe = Path(sanitized_filename(name))
         for n in range(1000):
             candidate = self.path / (safe.name if n == 0 else f"{safe.stem}-{n}{safe.suffix}")
@@ -60,13 +78,189 @@ class UploadFolder:
                 fd = os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
             except FileExistsError:
                 continue
-            with os.fdopen(fd, "wb") as out:
-                out.write(content)
-            return candidate
-        raise OSError(f"too many uploads named {safe!r}")
+            return candidate, os.fdopen(fd, "wb")
+        raise OSError(f"too many uploads named {safe.name}")
+
+    def store(self, name: str, content: bytes) -> Path:
+        """Write ``content`` under a sanitised, unused version of ``name`` (mode 0600)."""
+        path, out = self.open(name)
+        with out:
+            out.write(content)
+        return path
 
     def close(self) -> None:
-        shutil.rmtree(self.path, ignore_errors=True)
+        with self._lock:
+            folder, self._path = self._path, None
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def page_name(name: str) -> str:
+    """A browser-supplied file name as literal text in a markdown message (no HTML, no markup)."""
+    return re.sub(r"([\\`*_{}\[\]()#+!|~-])", r"\\\1", html.escape(name[:200]))
+
+
+class _Transfer(NamedTuple):
+    client_id: int
+    name: str
+    path: Path
+    out: BinaryIO
+    part_count: int
+    total_bytes: int
+
+
+class StreamedUploads:
+    """Viser's upload protocol for one upload button, with the size checked at the start and the
+    parts written to disk as they come.
+
+    Viser buffers every part of an upload in memory and checks nothing before the end (a 600 MB
+    file took the process from 194 MB to 1.3 GB), and it offers no public hook for the size the
+    browser announces first (``FileTransferStartUpload.size_bytes``). So the two protocol
+    handlers are replaced for this button's transfers (others still go to viser's); the
+    browser's own progress notification is driven by the same acknowledgements viser sends.
+    """
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        button: viser.GuiUploadButtonHandle,
+        *,
+        folder: UploadFolder,
+        max_bytes: int,
+        on_refused: Callable[[str], None],
+        on_stored: Callable[[str, Path], None],
+    ) -> None:
+        gui: Any = server.gui
+        self._interface = gui._websock_interface
+        self._viser_start = gui._handle_file_transfer_start
+        self._viser_part = gui._handle_file_transfer_part
+        self._button_uuid = button._impl.uuid
+        self._folder = folder
+        self._max_bytes = max_bytes
+        self._on_refused = on_refused
+        self._on_stored = on_stored
+        self._transfers: dict[str, _Transfer] = {}
+        self._written: dict[str, int] = {}
+        self._ignored: dict[str, int] = {}
+        """Transfers refused or aborted, whose parts still come: uuid -> their part count."""
+        self._lock = threading.Lock()
+        self._interface.unregister_handler(viser_messages.FileTransferStartUpload, self._viser_start)
+        self._interface.unregister_handler(viser_messages.FileTransferPart, self._viser_part)
+        self._interface.register_handler(viser_messages.FileTransferStartUpload, self._start)
+        self._interface.register_handler(viser_messages.FileTransferPart, self._part)
+        server.on_client_disconnect(lambda client: self._drop_client(client.client_id))
+
+    def _ack(self, transfer_uuid: str, done: int, total: int) -> None:
+        self._interface.queue_message(
+            viser_messages.FileTransferPartAck(
+                source_component_uuid=self._button_uuid,
+                transfer_uuid=transfer_uuid,
+                transferred_bytes=done,
+                total_bytes=total,
+            )
+        )
+
+    def _start(self, client_id: int, message: viser_messages.FileTransferStartUpload) -> None:
+        if message.source_component_uuid != self._button_uuid:
+            self._viser_start(client_id, message)
+            return
+        problem = upload_problem(message.filename, message.size_bytes, self._max_bytes)
+        path = out = None
+        if problem is None:
+            try:
+                path, out = self._folder.open(message.filename)
+            except OSError as err:
+                reason = err.strerror or type(err).__name__
+                problem = f"Could not store **{page_name(message.filename)}**: {reason}."
+        if problem is not None or path is None or out is None:
+            with self._lock:
+                self._ignored[message.transfer_uuid] = message.part_count  # its parts still come: drop them
+            self._ack(message.transfer_uuid, message.size_bytes, message.size_bytes)  # ends the progress bar
+            self._later(self._on_refused, problem or "")
+            return
+        with self._lock:
+            self._transfers[message.transfer_uuid] = _Transfer(
+                client_id, message.filename, path, out, message.part_count, message.size_bytes
+            )
+            self._written[message.transfer_uuid] = 0
+
+    def _part(self, client_id: int, message: viser_messages.FileTransferPart) -> None:
+        uuid = message.transfer_uuid
+        with self._lock:
+            transfer = self._transfers.get(uuid)
+            if transfer is None:
+                if uuid in self._ignored:
+                    if message.part_index >= self._ignored[uuid] - 1:
+                        del self._ignored[uuid]
+                    return
+                forward = True
+            else:
+                forward = False
+        if forward:
+            self._viser_part(client_id, message)
+            return
+        assert transfer is not None
+        written = self._written[uuid]
+        # Parts come in order over one websocket; a client sending more than it announced is cut off.
+        if written + len(message.content) > transfer.total_bytes or message.part_index >= transfer.part_count:
+            self._abort(uuid, f"**{page_name(transfer.name)}** sent more than it announced; upload it again.")
+            return
+        try:
+            transfer.out.write(message.content)
+        except OSError as err:
+            self._abort(
+                uuid, f"Could not store **{page_name(transfer.name)}**: {err.strerror or type(err).__name__}."
+            )
+            return
+        written += len(message.content)
+        with self._lock:
+            self._written[uuid] = written
+        self._ack(uuid, written, transfer.total_bytes)
+        if message.part_index == transfer.part_count - 1:
+            with self._lock:
+                self._transfers.pop(uuid, None)
+                self._written.pop(uuid, None)
+            transfer.out.close()
+            if written != transfer.total_bytes:
+                transfer.path.unlink(missing_ok=True)
+                self._later(
+                    self._on_refused, f"**{page_name(transfer.name)}** arrived incomplete; upload it again."
+                )
+                return
+            self._later(self._on_stored, transfer.name, transfer.path)
+
+    def _abort(self, uuid: str, problem: str | None) -> None:
+        with self._lock:
+            transfer = self._transfers.pop(uuid, None)
+            self._written.pop(uuid, None)
+            if transfer is not None:
+                self._ignored[uuid] = transfer.part_count
+        if transfer is not None:
+            transfer.out.close()
+            transfer.path.unlink(missing_ok=True)
+            if problem is not None:
+                self._later(self._on_refused, problem)
+
+    def _drop_client(self, client_id: int) -> None:
+        """A tab closed mid-upload: its partial file goes."""
+        with self._lock:
+            dropped = [uuid for uuid, t in self._transfers.items() if t.client_id == client_id]
+        for uuid in dropped:
+            with self._lock:
+                transfer = self._transfers.pop(uuid, None)
+                self._written.pop(uuid, None)
+            if transfer is not None:
+                transfer.out.close()
+                transfer.path.unlink(missing_ok=True)
+
+    def close(self) -> None:
+        for uuid in list(self._transfers):
+            self._abort(uuid, None)
+
+    @staticmethod
+    def _later(action: Callable[..., None], *args: Any) -> None:
+        """Off viser's event loop: what a finished upload starts (opening the video) takes time."""
+        threading.Thread(target=action, args=args, name="viewer-upload", daemon=True).start()
 
 
 def _size(n: int) -> str:
@@ -78,15 +272,16 @@ def _size(n: int) -> str:
 def upload_problem(name: str, size: int, max_bytes: int) -> str | None:
     """Why an upload is refused, in words for the page; None when it is acceptable."""
     suffix = Path(name).suffix.lower()
+    shown = page_name(name)
     if suffix not in VIDEO_SUFFIXES:
-        return f"**{name}** is not a video this page takes: upload one of {', '.join(VIDEO_SUFFIXES)}."
+        return f"**{shown}** is not a video this page takes: upload one of {', '.join(VIDEO_SUFFIXES)}."
     if size > max_bytes:
         return (
-            f"**{name}** is {_size(size)}, over the {_size(max_bytes)} limit: "
+            f"**{shown}** is {_size(size)}, over the {_size(max_bytes)} limit: "
             "trim it, or give it to the runtime on the command line (`--video FILE`)."
         )
     if size == 0:
-        return f"**{name}** is empty."
+        return f"**{shown}** is empty."
     return None
 
 
@@ -121,12 +316,13 @@ class Controls:
 
         with gui.add_folder("Source"):
             self._playback = gui.add_button_group("Playback", ("Play", "Pause", "Restart"))
+            rate = status.playback_rate if status else 1.0
             self._rate = gui.add_slider(
                 "Rate",
-                min=0.25,
-                max=4.0,
+                min=min(0.25, rate),  # a --rate beyond the usual range widens it
+                max=max(4.0, rate),
                 step=0.25,
-                initial_value=status.playback_rate if status else 1.0,
+                initial_value=rate,
                 hint="Playback speed (1 = as recorded)",
             )
             self._loop = gui.add_checkbox("Loop", status.loop if status else False)
@@ -160,7 +356,14 @@ class Controls:
         self._rate.on_update(self._rate_changed)
         self._loop.on_update(self._loop_changed)
         self._source.on_update(self._source_chosen)
-        self._upload.on_upload(self._uploaded)
+        self._streams = StreamedUploads(
+            server,
+            self._upload,
+            folder=self._uploads,
+            max_bytes=max_upload_bytes,
+            on_refused=self._upload_refused,
+            on_stored=self._uploaded,
+        )
         self._restart_student.on_click(self._restart_clicked)
         self._stop_student.on_click(self._stop_clicked)
         self._reset.on_click(lambda _: on_reset())
@@ -168,9 +371,9 @@ class Controls:
         self._follow.on_update(lambda event: on_follow(event.target.value))
         self._download.on_click(self._download_clicked)
 
-    @property
-    def upload_folder(self) -> Path:
-        return self._uploads.path
+    def uploads_kept(self) -> list[str]:
+        """Names of the uploaded videos in the private folder."""
+        return self._uploads.names()
 
     # --- periodic refresh from the runtime's state
     def refresh(self, source: SourceStatus | None, student: StudentStatus | None) -> None:
@@ -233,25 +436,20 @@ class Controls:
             self._on_source_changed()
         self._refresh_sources(self._controls.source_status())
 
-    def _uploaded(self, event: viser.GuiEvent[Any]) -> None:
-        uploaded = event.target.value
-        problem = upload_problem(uploaded.name, len(uploaded.content), self._max_upload_bytes)
-        if problem is not None:
-            self._source_message.content = problem
-            return
-        try:
-            path = self._uploads.store(uploaded.name, uploaded.content)
-        except OSError as err:
-            self._source_message.content = f"Could not store **{uploaded.name}**: {err}"
-            return
+    def _upload_refused(self, problem: str) -> None:
+        self._source_message.content = problem
+
+    def _uploaded(self, name: str, path: Path) -> None:
+        """A whole upload is on disk as ``path``: play it, or say why not (without the server's paths)."""
         if not self._run(
             lambda: self._controls.use_video(path),
             self._source_message,
-            f"Could not play **{uploaded.name}**",
+            f"Could not play **{page_name(name)}**",
+            hide=(str(path), path.name),
         ):
             path.unlink(missing_ok=True)
             return
-        self._source_message.content = f"Playing uploaded **{path.name}**."
+        self._source_message.content = f"Playing uploaded **{page_name(path.name)}**."
         self._on_source_changed()
         self._refresh_sources(self._controls.source_status())
 
@@ -280,15 +478,26 @@ class Controls:
         client.send_file_download(f"{which}.tum", text.encode(), save_immediately=True)
 
     @staticmethod
-    def _run(action: Callable[[], object], message: viser.GuiMarkdownHandle, what: str) -> bool:
+    def _run(
+        action: Callable[[], object],
+        message: viser.GuiMarkdownHandle,
+        what: str,
+        hide: tuple[str, str] | None = None,
+    ) -> bool:
+        """Run a control; on failure say so in ``message``. ``hide``: (server path, what to show
+        instead), so no server-side path reaches the page."""
         try:
             action()
         except Exception as err:
             if not isinstance(err, VisualOdomError):
                 log.exception(what)
-            message.content = f"{what}: {_format_error(err)}"
+            text = _format_error(err)
+            if hide is not None:
+                text = text.replace(hide[0], hide[1])
+            message.content = f"{what}: {page_name(text)}"
             return False
         return True
 
     def close(self) -> None:
+        self._streams.close()
         self._uploads.close()

@@ -1,7 +1,10 @@
 """The two image panels: newest raw message in, a scaled JPEG out at a bounded rate.
 
 Bus callbacks only store the newest serialized message (``offer``); one worker thread decodes,
-scales and hands the image to viser, which JPEG-encodes it on that same thread. Viser keeps
+scales and hands the image to viser, which JPEG-encodes it on that same thread. What a callback
+keeps is bounded: an image over ``MAX_PIXELS`` is dropped (logged once per panel), one over
+``KEEP_RAW_PIXELS`` is scaled down on arrival, so a student showing 8000×8000 frames costs a
+display-sized image here, not 192 MB per message. Viser keeps
 only the newest value of an image for each tab, so a slow browser skips frames instead of
 queueing them, and nothing here can hold up a publisher.
 """
@@ -17,7 +20,7 @@ import cv2
 import numpy as np
 import viser
 
-from ..bus.images import decode_image
+from ..bus.images import decode_image, image_header
 
 log = logging.getLogger(__name__)
 
@@ -26,6 +29,10 @@ MAX_RATE_HZ = 15.0
 DISPLAY_WIDTH = 640
 """Images wider than this are scaled down to it for display."""
 JPEG_QUALITY = 75
+MAX_PIXELS = 4096 * 4096
+"""Larger images are not shown (the panel says why)."""
+KEEP_RAW_PIXELS = 1920 * 1080
+"""Larger images are decoded and scaled to the display width as they arrive, not kept whole."""
 
 
 def placeholder(text: str, width: int = DISPLAY_WIDTH, height: int = 194) -> np.ndarray:
@@ -58,7 +65,12 @@ def display_rgb(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
 class _Panel:
     def __init__(self, handle: viser.GuiImageHandle) -> None:
         self.handle = handle
-        self.pending: bytes | None = None
+        self.pending: bytes | np.ndarray | None = None
+        """The newest message not shown yet: raw CDR, or (a large one) a display-sized RGB image
+        with its stamp and size in ``pending_meta``."""
+        self.pending_meta: tuple[int, tuple[int, int]] | None = None
+        self.reported: set[str] = set()
+        """Kinds of problem already logged for this panel (each is logged once)."""
         self.next_due = 0.0
         self.shown = 0
         self.stamp_ns: int | None = None
@@ -80,11 +92,47 @@ class ImagePanels:
     def start(self) -> None:
         self._thread.start()
 
-    def offer(self, name: str, raw: bytes) -> None:
-        """Keep ``raw`` (a serialized ``sensor_msgs/msg/Image``) as the panel's newest frame."""
+    def offer(self, name: str, raw: bytes) -> int | None:
+        """Keep ``raw`` (a serialized ``sensor_msgs/msg/Image``) as the panel's newest frame;
+        returns its stamp (ns), None when it is refused."""
+        panel = self._panels[name]
+        try:
+            stamp_ns, width, height = image_header(raw)
+        except Exception as err:  # not even a header: shown as the panel's error
+            self._refuse(panel, "header", f"cannot read this image message: {err}")
+            return None
+        pending: bytes | np.ndarray = raw
+        if width * height > MAX_PIXELS:
+            self._refuse(
+                panel,
+                "size",
+                f"image of {width}×{height} pixels is over the {MAX_PIXELS // 10**6} MP limit; "
+                "publish a smaller one",
+            )
+            return None
+        if width * height > KEEP_RAW_PIXELS:
+            try:
+                pending = display_rgb(decode_image(raw)[1])
+            except Exception as err:
+                self._refuse(panel, type(err).__name__, f"cannot show this image: {err}")
+                return None
         with self._cond:
-            self._panels[name].pending = raw
+            panel.pending = pending
+            panel.pending_meta = (stamp_ns, (width, height)) if isinstance(pending, np.ndarray) else None
             self._cond.notify()
+        return stamp_ns
+
+    def _refuse(self, panel: _Panel, kind: str, message: str) -> None:
+        """Say on the panel why its newest image is not shown; log each kind of problem once."""
+        with self._cond:
+            first = kind not in panel.reported
+            panel.reported.add(kind)
+            changed = message != panel.error
+            panel.error = message
+        if first:
+            log.warning("image panel: %s (logged once)", message)
+        if changed:
+            panel.handle.image = placeholder(message)
 
     def shown(self, name: str) -> tuple[int, int | None]:
         """(frames the panel has displayed, stamp of the newest one in ns)."""
@@ -109,7 +157,7 @@ class ImagePanels:
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
 
-    def _next_job(self) -> tuple[_Panel, bytes] | None:
+    def _next_job(self) -> tuple[_Panel, bytes | np.ndarray, tuple[int, tuple[int, int]] | None] | None:
         """Wait for a panel with a pending frame whose rate limit allows it; None when stopped."""
         with self._cond:
             while not self._stopped:
@@ -119,27 +167,31 @@ class ImagePanels:
                 if due:
                     panel = min(due, key=lambda p: p.next_due)
                     raw, panel.pending = panel.pending, None
+                    meta, panel.pending_meta = panel.pending_meta, None
                     panel.next_due = now + self._period
                     assert raw is not None
-                    return panel, raw
+                    return panel, raw, meta
                 timeout = min((p.next_due for p in waiting), default=now + 3600.0) - now
                 self._cond.wait(timeout=timeout)
         return None
 
     def _run(self) -> None:
         while (job := self._next_job()) is not None:
-            panel, raw = job
-            try:
-                stamp_ns, bgr = decode_image(raw)
-            except Exception as err:  # a bad message must not end the panel: show why instead
-                if str(err) != panel.error:
-                    panel.error = str(err)
-                    log.warning("image panel: %s", err)
-                    panel.handle.image = placeholder(f"cannot show this image: {err}")
-                continue
+            panel, raw, meta = job
+            if isinstance(raw, np.ndarray):  # scaled on arrival
+                assert meta is not None
+                stamp_ns, size = meta
+                rgb = raw
+            else:
+                try:
+                    stamp_ns, bgr = decode_image(raw)
+                except Exception as err:  # a bad message must not end the panel: show why instead
+                    self._refuse(panel, type(err).__name__, f"cannot show this image: {err}")
+                    continue
+                size, rgb = (bgr.shape[1], bgr.shape[0]), display_rgb(bgr)
             panel.error = None
-            panel.handle.image = display_rgb(bgr)
+            panel.handle.image = rgb
             with self._cond:
                 panel.shown += 1
                 panel.stamp_ns = stamp_ns
-                panel.size = (bgr.shape[1], bgr.shape[0])
+                panel.size = size

@@ -21,6 +21,10 @@ from ._trajectories import Pairs
 
 CONSOLE_LINES = 300
 """Lines of the student's output the console keeps."""
+CONSOLE_LINE_CHARS = 2000
+"""A longer line is cut there and ends with "…" (100 lines of 1 MB crashed the browser's tab)."""
+CONSOLE_CHARS = 100_000
+"""Most characters the console holds; the oldest lines go first."""
 PLOT_POINTS = 1000
 """Most points sent per plot series; longer runs are thinned evenly."""
 
@@ -193,15 +197,32 @@ class MetricsPanel:
 class ConsolePanel:
     """The last lines the student's process printed; ``add_line`` is safe from any thread."""
 
-    def __init__(self, gui: viser.GuiApi, max_lines: int = CONSOLE_LINES) -> None:
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        max_lines: int = CONSOLE_LINES,
+        max_line_chars: int = CONSOLE_LINE_CHARS,
+        max_chars: int = CONSOLE_CHARS,
+    ) -> None:
         self._lines: deque[str] = deque(maxlen=max_lines)
+        self._chars = 0
+        self._max_line_chars = max_line_chars
+        self._max_chars = max_chars
         self._lock = threading.Lock()
         self._dirty = True
         self._html = gui.add_html(self._render([]))
 
     def add_line(self, line: str) -> None:
+        line = line.rstrip("\n")
+        if len(line) > self._max_line_chars:
+            line = line[: self._max_line_chars] + "…"
         with self._lock:
-            self._lines.append(line.rstrip("\n"))
+            if len(self._lines) == self._lines.maxlen:
+                self._chars -= len(self._lines[0])
+            self._lines.append(line)
+            self._chars += len(line)
+            while self._chars > self._max_chars and len(self._lines) > 1:
+                self._chars -= len(self._lines.popleft())
             self._dirty = True
 
     def lines(self) -> list[str]:

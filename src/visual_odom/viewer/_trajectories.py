@@ -3,15 +3,20 @@
 Positions here are in the ground-truth convention (camera 0's optical frame at frame 0, metres);
 only the scene turns them into the display frame. Bus callbacks write, one viewer thread reads.
 
-A trajectory *run* restarts by itself when a stamp goes back in time (the source restarted,
-looped, or a new source's stamps start earlier): the old run is dropped and ``generation``
-grows, so readers know to redraw. A stamp equal to the newest one replaces that point (a loop
-that is faster than the frames publishes the same frame's estimate again).
+A trajectory *run* restarts when the source's stamps go back in time (it restarted, looped,
+or a new source's stamps start earlier), as the ground truth or the input frames show: the old
+runs are dropped and ``generation`` grows, so readers know to redraw. An estimate never restarts
+a run: one older than the newest is kept aside (a few) and used only if the source restarts
+before that stamp (its estimate can come before the restarted ground truth); any node on the
+bus can publish one, and a stale stamp wiped the estimate before. A stamp equal to the newest
+one replaces that point (a loop that is faster than the frames publishes the same frame's
+estimate again).
 """
 
 from __future__ import annotations
 
 import threading
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -20,6 +25,8 @@ from ..trajectory.files import format_tum
 from ..types import StampedPose
 
 _IDENTITY_XYZW = (0.0, 0.0, 0.0, 1.0)
+STALE_KEPT = 64
+"""Estimates older than the newest kept aside, in case the source restarted before them."""
 
 
 class TrackRead(NamedTuple):
@@ -87,23 +94,52 @@ class TrajectoryStore:
         self._lock = threading.Lock()
         self._ground_truth = _Track()
         self._estimate = _Track()
+        self._stale: deque[tuple[int, tuple[float, float, float]]] = deque(maxlen=STALE_KEPT)
+        self._newest_frame_ns: int | None = None
+        self.stale_estimates = 0
+        """Estimates refused for a stamp older than the newest (and no restart since)."""
 
     # --- writers (bus callbacks)
     def add_ground_truth(
         self, stamp_ns: int, xyz: tuple[float, float, float], quat_xyzw: tuple[float, float, float, float]
     ) -> None:
         with self._lock:
+            generation = self._ground_truth.generation
             self._ground_truth.add(stamp_ns, xyz, quat_xyzw)
+            if self._ground_truth.generation != generation:
+                self._restart_estimate(stamp_ns)
+
+    def add_frame(self, stamp_ns: int) -> None:
+        """An input frame went out: its stamp going back means the source restarted."""
+        with self._lock:
+            if self._newest_frame_ns is not None and stamp_ns < self._newest_frame_ns:
+                self._restart_estimate(stamp_ns)
+            self._newest_frame_ns = stamp_ns
 
     def add_estimate(self, stamp_ns: int, xyz: tuple[float, float, float]) -> None:
         with self._lock:
+            track = self._estimate
+            if track.stamps and stamp_ns < track.stamps[-1]:
+                self._stale.append((stamp_ns, xyz))
+                self.stale_estimates += 1
+                return
+            track.add(stamp_ns, xyz, _IDENTITY_XYZW)
+
+    def _restart_estimate(self, from_ns: int) -> None:
+        """The source restarted at ``from_ns``: a new estimate run, with the estimates of the
+        new pass that came before we knew (caller holds the lock)."""
+        self._estimate.clear()
+        for stamp_ns, xyz in sorted(item for item in self._stale if item[0] >= from_ns):
             self._estimate.add(stamp_ns, xyz, _IDENTITY_XYZW)
+        self._stale.clear()
 
     def reset(self) -> None:
         """Forget both runs (the Reset button, a source switch)."""
         with self._lock:
             self._ground_truth.clear()
             self._estimate.clear()
+            self._stale.clear()
+            self._newest_frame_ns = None
 
     def reset_estimate(self) -> None:
         """Forget the estimate only (the student restarted)."""

@@ -25,7 +25,7 @@ import viser
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from ..bus import topics
-from ..bus.messages import point_to_stamped, pose_to_stamped
+from ..bus.messages import FiniteMessages
 from ..runtime.controls import RuntimeControls
 from ..trajectory.metrics import Alignment, umeyama_alignment
 from ._controls import MAX_UPLOAD_BYTES, Controls
@@ -83,12 +83,18 @@ class Viewer:
         self._images.start()
 
         self._group = MutuallyExclusiveCallbackGroup()
+        self._estimates = FiniteMessages(node, topics.ESTIMATED_POINT.name, log)
+        self._truths = FiniteMessages(node, topics.GT_POSE.name, log)
         self._subscriptions = [
             topics.IMAGE_RAW.subscription(
-                node, lambda raw: self._images.offer("input", raw), raw=True, callback_group=self._group
+                node, self._on_input_image, raw=True, callback_group=self._group, newest_only=True
             ),
             topics.IMAGE_DEBUG.subscription(
-                node, lambda raw: self._images.offer("debug", raw), raw=True, callback_group=self._group
+                node,
+                self._on_debug_image,
+                raw=True,
+                callback_group=self._group,
+                newest_only=True,
             ),
             topics.GT_POSE.subscription(node, self._on_ground_truth, callback_group=self._group),
             topics.ESTIMATED_POINT.subscription(node, self._on_estimate, callback_group=self._group),
@@ -150,11 +156,23 @@ class Viewer:
         self._server.stop()
 
     # --- bus callbacks: store only
+    def _on_debug_image(self, raw: bytes) -> None:
+        self._images.offer("debug", raw)
+
+    def _on_input_image(self, raw: bytes) -> None:
+        stamp_ns = self._images.offer("input", raw)
+        if stamp_ns is not None:
+            self._store.add_frame(stamp_ns)
+
     def _on_ground_truth(self, msg: object) -> None:
-        self._store.add_ground_truth(*pose_to_stamped(msg))
+        truth = self._truths.pose(msg)
+        if truth is not None:
+            self._store.add_ground_truth(*truth)
 
     def _on_estimate(self, msg: object) -> None:
-        estimate = point_to_stamped(msg)
+        estimate = self._estimates.point(msg)
+        if estimate is None:
+            return
         self._store.add_estimate(estimate.stamp_ns, estimate.xyz)
         now = time.monotonic()
         with self._rate_lock:
@@ -262,7 +280,7 @@ class Viewer:
         return PageState(
             loop_hz=self._rates().loop_hz,
             console_html=self._console.shown_html,
-            uploads_kept=sorted(p.name for p in self._page_controls.upload_folder.iterdir()),
+            uploads_kept=self._page_controls.uploads_kept(),
             alignment_shown=self._alignment_shown,
             estimate_drawn_scale=self._scene.estimate.drawn_scale,
             ground_truth_chunks=self._scene.ground_truth.chunk_count,
