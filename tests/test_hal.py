@@ -13,7 +13,7 @@ from std_msgs.msg import Float32
 
 from conftest import run_cli, start_cli, stop_cli, wait_until
 from visual_odom.bus import topics
-from visual_odom.hal import as_display_image, as_point
+from visual_odom.hal import SHOWN_PIXELS, as_display_image, as_point, fit_pixels
 from visual_odom.types import ns_to_stamp, stamp_to_ns
 
 
@@ -24,6 +24,14 @@ def test_display_images_accept_gray_bgr_and_unit_floats() -> None:
     assert as_display_image(np.zeros((4, 5, 1), np.uint8)).shape == (4, 5)
     floats = as_display_image(np.full((4, 5), 0.5, np.float32))
     assert floats.dtype == np.uint8 and floats[0, 0] == 128
+
+
+def test_huge_debug_images_are_scaled_down_before_they_go_on_the_bus() -> None:
+    huge = np.zeros((8000, 8000, 3), np.uint8)
+    shown = fit_pixels(huge, SHOWN_PIXELS)
+    assert shown.shape[0] * shown.shape[1] <= SHOWN_PIXELS and shown.shape[0] == shown.shape[1]
+    small = np.zeros((376, 1241), np.uint8)
+    assert fit_pixels(small, SHOWN_PIXELS) is small
 
 
 @pytest.mark.parametrize(

@@ -13,6 +13,7 @@ import threading
 import time
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 import rclpy
 import rclpy.utilities
@@ -36,6 +37,9 @@ _GT_WAIT_S = 0.2
 _CAMERA_INFO_WAIT_S = 5.0
 _POLL_WAIT_S = 0.001
 _DELIVERY_WAIT_S = 2.0
+SHOWN_PIXELS = 1920 * 1080
+"""``showImage`` scales larger images down to this many pixels before they go on the bus: the
+viewer shows 640 wide, and 8000×8000 debug frames took the runtime to 1.67 GB."""
 
 
 class _SharedDefaultContext(Context):
@@ -173,7 +177,7 @@ class HalClient:
             return self._camera_matrix.copy()  # type: ignore[union-attr]
 
     def show_image(self, image: object) -> None:
-        display = as_display_image(image)
+        display = fit_pixels(as_display_image(image), SHOWN_PIXELS)
         if self._debug_pub.get_subscription_count():  # 1.4 MB nobody would read: skip it
             self._debug_pub.publish(encode_image(display, self._stamp_ns(), topics.CAMERA_FRAME_ID))
 
@@ -226,6 +230,16 @@ def as_display_image(image: object) -> np.ndarray:
     else:
         raise TypeError(f"showImage takes uint8 or float images in [0, 1], got dtype {image.dtype}")
     return converted[:, :, 0] if converted.ndim == 3 and converted.shape[2] == 1 else converted
+
+
+def fit_pixels(image: np.ndarray, max_pixels: int) -> np.ndarray:
+    """``image`` scaled down (same aspect) to at most ``max_pixels`` pixels; as is when smaller."""
+    height, width = image.shape[:2]
+    if height * width <= max_pixels:
+        return image
+    factor = (max_pixels / (height * width)) ** 0.5
+    size = (max(1, int(width * factor)), max(1, int(height * factor)))
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
 def as_pose(pose: object) -> np.ndarray:

@@ -178,3 +178,24 @@ def test_bad_frames_and_existing_output(tmp_path: Path, kitti_dir: Path) -> None
     with pytest.raises(BagError, match="exists already"):
         kitti_to_bag(kitti_dir, tmp_path / "taken", frames=1)
     assert (tmp_path / "taken").is_dir()
+
+
+@pytest.mark.slow
+def test_a_killed_conversion_leaves_no_bag_to_refuse(tmp_path: Path, kitti_dir: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    from conftest import run_cli, wait_until
+
+    out = tmp_path / "bag"
+    child = subprocess.Popen([sys.executable, "-m", "visual_odom.cli", "kitti2bag", kitti_dir, out])
+    try:
+        assert wait_until(lambda: any(tmp_path.glob(".bag.partial-*/*.db3")), timeout=30)
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+    assert not out.exists()  # nothing half-written under the name the user gave
+    result = run_cli("kitti2bag", kitti_dir, out, "--frames", "5")
+    assert result.returncode == 0, result.stderr
+    assert (out / "metadata.yaml").is_file()

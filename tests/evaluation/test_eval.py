@@ -87,3 +87,36 @@ def test_reference_runs_on_video_without_ground_truth(video_file: Path, tmp_path
     estimated = np.loadtxt(tmp_path / "estimated.tum")
     assert len(estimated) == 40
     assert estimated[-1, 3] > 1.0  # unit steps forward (z) along the drive
+
+
+def _without_pose(bag: Path, out: Path, frame: int) -> Path:
+    """A copy of ``bag`` lacking the ground-truth pose of one frame."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import Writer
+
+    from visual_odom.bus import topics
+    from visual_odom.bus.images import TYPESTORE
+
+    with AnyReader([bag], default_typestore=TYPESTORE) as reader, Writer(out, version=9) as writer:
+        connections = {
+            c.id: writer.add_connection(c.topic, c.msgtype, typestore=TYPESTORE, offered_qos_profiles=c.ext.offered_qos_profiles)  # type: ignore[union-attr]
+            for c in reader.connections
+        }
+        poses = 0
+        for connection, log_ns, raw in reader.messages():
+            if connection.topic == topics.GT_POSE.name:
+                poses += 1
+                if poses == frame + 1:
+                    continue
+            writer.write(connections[connection.id], log_ns, raw)
+    return out
+
+
+@pytest.mark.slow
+def test_the_reference_copes_with_a_frame_without_pose(kitti_bag: Path, tmp_path: Path) -> None:
+    bag = _without_pose(kitti_bag, tmp_path / "one_pose_missing", frame=5)
+    result = run_cli("eval", bag, "--json", tmp_path / "metrics.json", timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "KeyError" not in result.stdout + result.stderr
+    values = json.loads((tmp_path / "metrics.json").read_text())
+    assert values["frames_total"] == 20 and values["frames_estimated"] == 19  # frame 5 has no truth to pair

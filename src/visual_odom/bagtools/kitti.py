@@ -31,6 +31,7 @@ extra ``message_definitions`` table and ``type_description_hash`` column.
 
 from __future__ import annotations
 
+import os
 import shutil
 import sqlite3
 from contextlib import closing
@@ -180,7 +181,9 @@ def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = 
     """Convert a KITTI odometry sequence (its first ``frames`` frames, if given) into a bag.
 
     Returns the bag folder ``out_bag``, which must not exist yet; on an error nothing is left
-    behind. ``frames`` beyond the sequence's length converts the whole sequence.
+    behind. ``frames`` beyond the sequence's length converts the whole sequence. The bag is
+    written into a hidden sibling folder and renamed at the end, so a conversion killed on the
+    way (SIGKILL) leaves no half bag under ``out_bag`` for the next command to refuse.
     """
     seq, out = Path(seq_dir), Path(out_bag)
     if frames is not None and frames <= 0:
@@ -189,16 +192,42 @@ def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = 
         raise BagError(f"{out} exists already; remove it or choose another output folder")
     images, times, poses, p0 = _read_sequence(seq)
     count = len(images) if frames is None else min(frames, len(images))
+    partial = out.parent / f".{out.name}.partial-{os.getpid()}"
     try:
-        _write_bag(out, images[:count], times[:count], poses[:count], p0)
-        _rewrite_as_humble(out)
+        shutil.rmtree(partial, ignore_errors=True)
+        _write_bag(partial, images[:count], times[:count], poses[:count], p0)
+        _rewrite_as_humble(partial)
+        _name_files_after(partial, out.name)
+        partial.rename(out)
     except (WriterError, OSError, sqlite3.Error) as err:
-        shutil.rmtree(out, ignore_errors=True)
-        raise BagError(f"cannot write bag {out}: {err}; check the output folder") from err
+        shutil.rmtree(partial, ignore_errors=True)
+        raise BagError(
+            f"cannot write bag {out}: {str(err).replace(str(partial), str(out))}; check the output folder"
+        ) from err
     except BaseException:
-        shutil.rmtree(out, ignore_errors=True)
+        shutil.rmtree(partial, ignore_errors=True)
         raise
     return out
+
+
+def _name_files_after(bag: Path, name: str) -> None:
+    """rosbags names the ``.db3`` after the folder it writes: give it the final folder's name."""
+    metapath = bag / "metadata.yaml"
+    document = YAML(typ="safe").load(metapath.read_text())
+    info = document["rosbag2_bagfile_information"]
+    renamed = []
+    for relative in info["relative_file_paths"]:
+        new = relative.replace(bag.name, name, 1) if relative.startswith(bag.name) else relative
+        if new != relative:
+            (bag / relative).rename(bag / new)
+        renamed.append(new)
+    info["relative_file_paths"] = renamed
+    for file in info.get("files", []):
+        if file["path"].startswith(bag.name):
+            file["path"] = file["path"].replace(bag.name, name, 1)
+    metapath.write_text(_yaml_text(document))
+    with closing(sqlite3.connect(bag / renamed[0])) as db, db:
+        db.execute("UPDATE metadata SET metadata = ?", (_yaml_text(info).strip(),))
 
 
 def _write_bag(out: Path, images: list[Path], times: np.ndarray, poses: np.ndarray, p0: np.ndarray) -> None:

@@ -29,7 +29,20 @@ parser.add_argument("--camera-height", type=float, default=1.65, help="metres ab
 parser.add_argument("--camera-pitch", type=float, default=0.0, help="downward tilt, radians")
 args = parser.parse_args()
 
-true_positions = {}  # odometry frame -> ground-truth xyz, as it arrives with each frame
+
+
+class KnownPositions(dict):
+    """Odometry frame -> ground-truth xyz, as it arrives with each frame. A frame whose pose the
+    bag lacks has no truth: it stands at the nearest frame that has one (so its motion gets no
+    scale from the truth) instead of raising KeyError."""
+
+    def __missing__(self, frame):
+        if not self:
+            raise KeyError(frame)
+        return self[min(self, key=lambda known: (abs(known - frame), known))]
+
+
+true_positions = KnownPositions()
 ground = GroundPlaneParams(args.camera_height, args.camera_pitch)
 odometer = None
 frame, last, lost = 0, -1, False
