@@ -34,3 +34,43 @@ def test_only_unlocked_old_segments_are_removed() -> None:
         os.close(fd)
         for path in (*fresh, *live):
             path.unlink(missing_ok=True)  # type: ignore[attr-defined]
+
+
+def test_port_files_whose_lock_file_is_gone_are_removed() -> None:
+    tag = f"{os.getpid():x}"
+    orphan = dds.SHM_DIR / f"fastrtps_port9{tag}"
+    mutex = dds.SHM_DIR / f"sem.fastrtps_port9{tag}_mutex"
+    fresh = dds.SHM_DIR / f"fastrtps_port8{tag}"
+    old = time.time() - 120
+    for path in (orphan, mutex, fresh):
+        path.write_bytes(b"\0" * 16)
+    for path in (orphan, mutex):
+        os.utime(path, (old, old))
+    try:
+        assert dds.remove_stale_shared_memory() >= 1
+        assert not orphan.exists() and not mutex.exists()
+        assert fresh.exists()  # a participant may be creating its lock file right now
+    finally:
+        for path in (orphan, mutex, fresh):
+            path.unlink(missing_ok=True)
+
+
+def test_discovery_stays_on_this_host_unless_asked(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.delenv(dds.DISCOVERY_ENV, raising=False)
+    dds.configure_middleware()
+    assert os.environ[dds.DISCOVERY_ENV] == "LOCALHOST"
+    monkeypatch.setenv(dds.DISCOVERY_ENV, "SUBNET")  # the user's own choice wins
+    dds.configure_middleware()
+    assert os.environ[dds.DISCOVERY_ENV] == "SUBNET"
+    dds.configure_middleware("localhost")
+    assert os.environ[dds.DISCOVERY_ENV] == "LOCALHOST"
+    dds.configure_middleware("subnet")
+    assert os.environ[dds.DISCOVERY_ENV] == "SUBNET"
+    monkeypatch.setenv(dds.DISCOVERY_ENV, "LOCALHOST")
+
+
+def test_a_private_domain_is_free_and_held() -> None:
+    domain = dds.private_domain()
+    assert domain in dds.PRIVATE_DOMAINS and not dds.domain_in_use(domain)
+    assert dds.private_domain() != domain  # held by this process: not handed out twice
+    assert dds.claim_domain(domain, "private")  # ours already

@@ -65,23 +65,34 @@ def test_eval_needs_ground_truth(tmp_path: Path) -> None:
 
     result = run_cli("eval", write_bag(tmp_path / "no_images"))
     assert result.returncode == 1
-    assert result.stderr.strip().startswith("visual-odom: error: ") and len(result.stderr.strip().splitlines()) == 1
+    assert (
+        result.stderr.strip().startswith("visual-odom: error: ")
+        and len(result.stderr.strip().splitlines()) == 1
+    )
 
 
 def test_score_leaves_rotation_out_for_point_estimates() -> None:
     truth = [StampedPose(k, (10 * np.sin(k / 60), 0.0, 10 * np.cos(k / 60))) for k in range(300)]
     estimate = [p._replace(xyz=tuple(2.0 * np.array(p.xyz))) for p in truth]  # right shape, twice the size
-    values = score(estimate, truth, with_orientation=False, frames_total=310, time_per_frame_ms=[1.0, 3.0], wall_s=1.0)
+    values = score(
+        estimate, truth, with_orientation=False, frames_total=310, time_per_frame_ms=[1.0, 3.0], wall_s=1.0
+    )
     assert values["rpe_rot_deg_per_100m"] is None
     assert values["scale_ratio"] == pytest.approx(2.0, rel=1e-3)
     assert values["ate_sim3_rmse_m"] < 0.01 < values["ate_se3_rmse_m"]  # type: ignore[operator]
-    assert values["frames_total"] == 310 and values["frames_estimated"] == 300 and values["vo_ms_per_frame_median"] == 2.0
+    assert (
+        values["frames_total"] == 310
+        and values["frames_estimated"] == 300
+        and values["vo_ms_per_frame_median"] == 2.0
+    )
 
 
 @pytest.mark.slow
 def test_reference_runs_on_video_without_ground_truth(video_file: Path, tmp_path: Path) -> None:
     reference = REFERENCE
-    result = run_cli("run", reference, "--video", video_file, "--lockstep", "--no-gui", "--out", tmp_path, timeout=300)
+    result = run_cli(
+        "run", reference, "--video", video_file, "--lockstep", "--no-gui", "--out", tmp_path, timeout=300
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "no ground truth with this input: using --scale unit" in result.stdout
     estimated = np.loadtxt(tmp_path / "estimated.tum")
@@ -99,7 +110,9 @@ def _without_pose(bag: Path, out: Path, frame: int) -> Path:
 
     with AnyReader([bag], default_typestore=TYPESTORE) as reader, Writer(out, version=9) as writer:
         connections = {
-            c.id: writer.add_connection(c.topic, c.msgtype, typestore=TYPESTORE, offered_qos_profiles=c.ext.offered_qos_profiles)  # type: ignore[union-attr]
+            c.id: writer.add_connection(
+                c.topic, c.msgtype, typestore=TYPESTORE, offered_qos_profiles=c.ext.offered_qos_profiles
+            )  # type: ignore[union-attr]
             for c in reader.connections
         }
         poses = 0

@@ -79,12 +79,16 @@ def fixture_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 # --- isolation
 
 
-def test_two_evals_on_one_domain_leave_the_reference_score_unchanged(fixture_bag: Path, tmp_path: Path) -> None:
+def test_two_evals_on_one_domain_leave_the_reference_score_unchanged(
+    fixture_bag: Path, tmp_path: Path
+) -> None:
     def evaluate(name: str, *args: object) -> subprocess.CompletedProcess[str]:
         return run_cli("eval", fixture_bag, *args, "--out", tmp_path / name, timeout=300)
 
     results: dict[str, subprocess.CompletedProcess[str]] = {}
-    beside = threading.Thread(target=lambda: results.update(template=evaluate("template", "--solution", TEMPLATE)))
+    beside = threading.Thread(
+        target=lambda: results.update(template=evaluate("template", "--solution", TEMPLATE))
+    )
     beside.start()  # the template on the same ROS_DOMAIN_ID, at the same time
     results["reference"] = evaluate("reference")
     beside.join(timeout=300)
@@ -92,7 +96,9 @@ def test_two_evals_on_one_domain_leave_the_reference_score_unchanged(fixture_bag
     assert reference.returncode == 0, reference.stdout + reference.stderr
     ate = float(re.search(r"ate_sim3_rmse_m\s+(\S+)", reference.stdout).group(1))  # type: ignore[union-attr]
     assert ate <= 0.15, reference.stdout  # alone: the shipped target; beside the template, unchanged
-    domains = {name: json.loads((tmp_path / name / "run.json").read_text())["ros_domain_id"] for name in results}
+    domains = {
+        name: json.loads((tmp_path / name / "run.json").read_text())["ros_domain_id"] for name in results
+    }
     assert domains["reference"] != domains["template"]
     assert str(domains["reference"]) != os.environ["ROS_DOMAIN_ID"]
 
@@ -132,7 +138,9 @@ def test_run_refuses_to_start_beside_another_runtime_on_its_domain(kitti_bag: Pa
         _wait_for_line(server, r"visual-odom viewer: http://127\.0\.0\.1:\d+")
         result = run_cli("run", TEMPLATE, "--bag", kitti_bag, "--no-gui", "--out", tmp_path / "out")
         line = _one_error_line(result)
-        assert f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}" in line and "ROS_DOMAIN_ID=" in line.split(";")[-1]
+        assert (
+            f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}" in line and "ROS_DOMAIN_ID=" in line.split(";")[-1]
+        )
         assert not (tmp_path / "out").exists()
     finally:
         server.send_signal(signal.SIGINT)
@@ -148,13 +156,19 @@ def test_twenty_stops_by_signal_each_keep_their_three_files(kitti_bag: Path, tmp
     failures = []
     for k in range(20):
         out = tmp_path / f"out{k}"
-        runner = _start("run", student, "--bag", kitti_bag, "--loop", "--rate", "20", "--no-gui", "--out", out)
+        runner = _start(
+            "run", student, "--bag", kitti_bag, "--loop", "--rate", "20", "--no-gui", "--out", out
+        )
         _wait_for_line(runner, r"^frame \d+")
         time.sleep(0.05 * (k % 5))  # stop at different moments of the playback
         runner.send_signal(signal.SIGTERM if k % 2 == 0 else signal.SIGINT)
         _, err = runner.communicate(timeout=60)
         files = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
-        if files != ["estimated.tum", "groundtruth.tum", "run.json"] or "Traceback" in err or runner.returncode < 0:
+        if (
+            files != ["estimated.tum", "groundtruth.tum", "run.json"]
+            or "Traceback" in err
+            or runner.returncode < 0
+        ):
             failures.append((k, runner.returncode, files, err[-2000:]))
     assert failures == []
 
@@ -173,7 +187,9 @@ def test_a_silent_solution_makes_eval_give_up_within_a_minute(kitti_bag: Path, t
     assert elapsed < 60, elapsed
 
 
-def test_a_solution_that_quits_early_makes_eval_exit_1_with_the_count(kitti_bag: Path, tmp_path: Path) -> None:
+def test_a_solution_that_quits_early_makes_eval_exit_1_with_the_count(
+    kitti_bag: Path, tmp_path: Path
+) -> None:
     solution = tmp_path / "quits.py"
     solution.write_text(QUITS_AFTER_FRAMES.format(frames=10))
     result = run_cli("eval", kitti_bag, "--solution", solution, timeout=120)
@@ -186,7 +202,9 @@ def test_headless_run_ends_promptly_when_the_student_dies(kitti_bag: Path, tmp_p
     student = tmp_path / "quits.py"
     student.write_text(QUITS_AFTER_FRAMES.format(frames=3))
     started = time.monotonic()
-    result = run_cli("run", student, "--bag", kitti_bag, "--loop", "--no-gui", "--out", tmp_path / "out", timeout=60)
+    result = run_cli(
+        "run", student, "--bag", kitti_bag, "--loop", "--no-gui", "--out", tmp_path / "out", timeout=60
+    )
     assert result.returncode == 0, result.stderr
     assert time.monotonic() - started < 20  # the input loops for ever: only the student's end stops it
     assert "the student code has ended" in result.stderr
@@ -201,13 +219,23 @@ def _uploads_left() -> set[str]:
     ("args", "message"),
     [
         (("serve", "--bag", "{bag}", "--port", "70000"), r"--port must be between 0 .* and 65535, got 70000"),
-        (("run", str(TEMPLATE), "--video", "{video}", "--fps", "nan", "--no-gui"), r"--fps must be a positive"),
+        (
+            ("run", str(TEMPLATE), "--video", "{video}", "--fps", "nan", "--no-gui"),
+            r"--fps must be a positive",
+        ),
         (("run", str(TEMPLATE), "--bag", "{bag}", "--rate", "inf", "--no-gui"), r"rate must be positive"),
         (("eval", "{bag}", "--frames", "-4"), r"--frames must be a positive number of frames, got -4"),
         (("eval", "{empty_bag}"), r"holds no message on /kitti/camera/gray/left/image_raw"),
         (("run", str(TEMPLATE), "--bag", "{undecodable_bag}", "--no-gui"), r"cannot be decoded.*32FC1"),
     ],
-    ids=["port-70000", "fps-nan", "rate-inf", "frames-negative", "bag-without-messages", "undecodable-frames"],
+    ids=[
+        "port-70000",
+        "fps-nan",
+        "rate-inf",
+        "frames-negative",
+        "bag-without-messages",
+        "undecodable-frames",
+    ],
 )
 def test_bad_options_and_empty_inputs_are_one_line_and_exit_1(
     args: tuple[str, ...], message: str, kitti_bag: Path, video_file: Path, tmp_path: Path
@@ -216,7 +244,8 @@ def test_bad_options_and_empty_inputs_are_one_line_and_exit_1(
     undecodable_bag = _bag_with_images(tmp_path / "undecodable", encoding="32FC1")
     uploads_before = _uploads_left()
     filled = [
-        a.format(bag=kitti_bag, video=video_file, empty_bag=empty_bag, undecodable_bag=undecodable_bag) for a in args
+        a.format(bag=kitti_bag, video=video_file, empty_bag=empty_bag, undecodable_bag=undecodable_bag)
+        for a in args
     ]
     result = run_cli(*filled, timeout=60)
     assert re.search(message, _one_error_line(result))
@@ -234,7 +263,9 @@ def _bag_with_images(path: Path, encoding: str | None) -> Path:
 
     types = TYPESTORE.types
     with Writer(path, version=9) as writer:
-        images = writer.add_connection(topics.KITTI_IMAGE.name, topics.KITTI_IMAGE.type_name, typestore=TYPESTORE)
+        images = writer.add_connection(
+            topics.KITTI_IMAGE.name, topics.KITTI_IMAGE.type_name, typestore=TYPESTORE
+        )
         writer.add_connection(topics.GT_POSE.name, topics.GT_POSE.type_name, typestore=TYPESTORE)
         for k in range(3 if encoding else 0):
             msg = types["sensor_msgs/msg/Image"](

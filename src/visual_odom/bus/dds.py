@@ -43,6 +43,9 @@ def configure_middleware(discovery: Discovery | None = None) -> None:
     )
     os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = profile
     os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = profile
+    if profile == str(PROFILE_FILE):
+        # rmw_fastrtps takes the history memory policy from the XML only when asked to (see the profile).
+        os.environ.setdefault("RMW_FASTRTPS_USE_QOS_FROM_XML", "1")
     remove_stale_shared_memory()
 
 
@@ -153,7 +156,8 @@ def private_domain() -> int:
     first = os.getpid() % count
     for k in range(count):
         domain = PRIVATE_DOMAINS[(first + k) % count]
-        if not domain_in_use(domain) and claim_domain(domain, "private"):
+        taken = f"visual-odom-private-domain-{domain}.lock" in _held_locks  # ours, for an earlier run
+        if not taken and not domain_in_use(domain) and claim_domain(domain, "private"):
             return domain
     raise VisualOdomError(
         f"no free ROS_DOMAIN_ID between {PRIVATE_DOMAINS[0]} and {PRIVATE_DOMAINS[-1]} on this host; "

@@ -16,6 +16,21 @@
         <type>UDPv4</type>
       </transport_descriptor>
     </transport_descriptors>
+    <!-- Readers allocate a sample's buffer when it comes and free it when it is taken (DYNAMIC): with
+         rmw_fastrtps's default (PREALLOCATED_WITH_REALLOC) every reader kept buffers as large as the
+         largest message it ever got, and a node publishing 8000×8000 debug images left the runtime
+         hundreds of MB larger for good. Writers keep rmw_fastrtps's defaults. -->
+    <data_reader profile_name="visual_odom_reader" is_default_profile="true">
+      <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>
+    </data_reader>
+    <data_writer profile_name="visual_odom_writer" is_default_profile="true">
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+      <qos>
+        <publishMode>
+          <kind>SYNCHRONOUS</kind>
+        </publishMode>
+      </qos>
+    </data_writer>
     <participant profile_name="visual_odom_participant" is_default_profile="true">
       <rtps>
         <useBuiltinTransports>false</useBuiltinTransports>

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
+from typing import ClassVar
 
 import numpy as np
 from geometry_msgs.msg import Pose
@@ -42,15 +44,18 @@ class FiniteMessages:
     """Positions from the bus (estimates, ground truth), refusing those with a NaN or infinite value.
 
     Any node on the domain may publish on these topics; a refused message is logged once
-    per publishing node the graph shows (rclpy's message info names no publisher), so a rogue
-    node publishing NaN at 1 kHz costs one line, not a log full of them.
+    per publishing node the graph shows (rclpy's message info names no publisher) and per
+    process (the runtime and its viewer both listen), so a rogue node publishing NaN at 1 kHz
+    costs one line, not a log full of them.
     """
+
+    _reported_by_topic: ClassVar[dict[str, set[str]]] = {}
+    _lock = threading.Lock()
 
     def __init__(self, node: Node, topic_name: str, log: logging.Logger) -> None:
         self._node = node
         self._topic_name = topic_name
         self._log = log
-        self._reported: set[str] = set()
         self.refused = 0
 
     def point(self, msg: object) -> StampedPose | None:
@@ -69,9 +74,12 @@ class FiniteMessages:
             f"{info.node_namespace.rstrip('/')}/{info.node_name}"
             for info in self._node.get_publishers_info_by_topic(self._topic_name)
         }
-        new = publishers - self._reported
-        if new or not self._reported:
-            self._reported |= publishers or {"?"}
+        with FiniteMessages._lock:
+            reported = FiniteMessages._reported_by_topic.setdefault(self._topic_name, set())
+            new = publishers - reported
+            first = not reported
+            reported |= publishers or {"?"}
+        if new or first:
             self._log.warning(
                 "%s: ignoring messages with non-finite values (%s) from %s; logged once per publisher",
                 self._topic_name,

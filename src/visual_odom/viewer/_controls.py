@@ -141,8 +141,8 @@ class StreamedUploads:
         self._on_stored = on_stored
         self._transfers: dict[str, _Transfer] = {}
         self._written: dict[str, int] = {}
-        self._ignored: dict[str, int] = {}
-        """Transfers refused or aborted, whose parts still come: uuid -> their part count."""
+        self._ignored: dict[str, tuple[str, int, int]] = {}
+        """Transfers refused or aborted, whose parts still come: uuid -> (name, parts, bytes)."""
         self._lock = threading.Lock()
         self._interface.unregister_handler(viser_messages.FileTransferStartUpload, self._viser_start)
         self._interface.unregister_handler(viser_messages.FileTransferPart, self._viser_part)
@@ -174,7 +174,12 @@ class StreamedUploads:
                 problem = f"Could not store **{page_name(message.filename)}**: {reason}."
         if problem is not None or path is None or out is None:
             with self._lock:
-                self._ignored[message.transfer_uuid] = message.part_count  # its parts still come: drop them
+                # its parts still come: dropped as they arrive
+                self._ignored[message.transfer_uuid] = (
+                    message.filename,
+                    message.part_count,
+                    message.size_bytes,
+                )
             self._ack(message.transfer_uuid, message.size_bytes, message.size_bytes)  # ends the progress bar
             self._later(self._on_refused, problem or "")
             return
@@ -190,8 +195,10 @@ class StreamedUploads:
             transfer = self._transfers.get(uuid)
             if transfer is None:
                 if uuid in self._ignored:
-                    if message.part_index >= self._ignored[uuid] - 1:
+                    name, part_count, size = self._ignored[uuid]
+                    if message.part_index >= part_count - 1:
                         del self._ignored[uuid]
+                        log.info("refused upload %r: its %s were dropped as they came", name, _size(size))
                     return
                 forward = True
             else:
@@ -234,7 +241,7 @@ class StreamedUploads:
             transfer = self._transfers.pop(uuid, None)
             self._written.pop(uuid, None)
             if transfer is not None:
-                self._ignored[uuid] = transfer.part_count
+                self._ignored[uuid] = (transfer.name, transfer.part_count, transfer.total_bytes)
         if transfer is not None:
             transfer.out.close()
             transfer.path.unlink(missing_ok=True)
