@@ -160,7 +160,9 @@ def _check_served_page(browser, served, debug, estimates, tmp_path, rss_before, 
     log = "".join(served.output)
     assert log.count("image panel:") <= 2, log  # the malformed kind once, the size limit once
     assert log.count("non-finite") == 1, log
-    assert peak_after - peak_before < 600  # 3 × 192 MB went by: at most one is in flight at a time
+    # 3 × 192 MB went by: one at a time, in at most three copies (the middleware's reassembly,
+    # rmw's serialized message, rclpy's bytes); before, the peak grew by 950 MB and 580 MB stayed.
+    assert peak_after - peak_before < 800
     assert rss_after - rss_before < 100  # and nothing is kept of them
 
     errors: list[str] = []
