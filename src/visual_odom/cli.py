@@ -11,7 +11,7 @@ from pathlib import Path
 
 from . import commands
 from .bundled import REFERENCE
-from .bus.dds import exit_process
+from .bus.dds import configure_middleware, exit_process
 from .errors import VisualOdomError
 from .evaluation.grade import DEFAULT_TIMEOUT_S
 from .odometry import SCALE_NAMES
@@ -27,6 +27,16 @@ def _add_source_options(parser: argparse.ArgumentParser, *, required: bool) -> N
     parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
     parser.add_argument("--loop", action="store_true", help="start over at the end of the input")
     parser.add_argument("--fps", type=float, help="video frame rate, overriding the file's")
+
+
+def _add_discovery_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--discovery",
+        choices=("localhost", "subnet"),
+        help="how far ROS 2 discovery reaches (default: localhost, unless ROS_AUTOMATIC_DISCOVERY_RANGE "
+        "is set). subnet lets nodes on other hosts connect, and sends the camera stream, the "
+        "estimates and the student's topics to anyone on the network on the same ROS_DOMAIN_ID",
+    )
 
 
 def _add_viewer_options(parser: argparse.ArgumentParser) -> None:
@@ -53,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=1.0)
     p.add_argument("--loop", action="store_true")
     p.add_argument("--start", type=float, default=0.0, metavar="SECONDS", help="skip the first SECONDS")
+    _add_discovery_option(p)
 
     p = sub.add_parser("kitti2bag", help="convert a KITTI odometry sequence folder into a ROS 2 bag")
     p.add_argument("seq_dir", type=Path)
@@ -70,10 +81,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="write estimated.tum, groundtruth.tum and run.json here")
     p.add_argument("--no-gui", action="store_true", help="no web viewer")
     _add_viewer_options(p)
+    _add_discovery_option(p)
 
     p = sub.add_parser("serve", help="runtime and viewer with no student code (for nodes started elsewhere)")
     _add_source_options(p, required=True)
     _add_viewer_options(p)
+    _add_discovery_option(p)
 
     p = sub.add_parser(
         "eval", help="run a solution (default: the reference) in lockstep on a bag and score it"
@@ -226,6 +239,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             split = argv.index("--")
             argv, student_args = argv[:split], tuple(argv[split + 1 :])
         args = build_parser().parse_args(argv)
+        configure_middleware(getattr(args, "discovery", None))
         signal.signal(signal.SIGTERM, _terminate)
         return dispatch(args, student_args)
     except VisualOdomError as err:
