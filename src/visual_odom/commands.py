@@ -36,7 +36,7 @@ from .evaluation.solutions import resolve_solutions, solution_options
 from .odometer import PROG, OdometerNode, parameter_overrides_from
 from .progress import Progress
 from .runtime.playback import check_rate
-from .runtime.runtime import LOCKSTEP_TIMEOUT_S, Runtime
+from .runtime.runtime import LOCKSTEP_TIMEOUT_S, LockstepGaveUp, Runtime
 from .runtime.student import check_student_file
 from .sources import FrameSource, open_source
 
@@ -334,9 +334,12 @@ def evaluate(
             return runtime.recorder.lockstep_timeouts > 0 and not runtime.recorder.estimates
 
         started = time.monotonic()
+        gave_up: LockstepGaveUp | None = None
         try:
             with Progress("eval", source.frame_count, "frames", poll=lambda: runtime.playback.frames_emitted):
                 code = _serve_until_done(runtime, keep_serving=False, give_up=published_nothing)
+        except LockstepGaveUp as err:  # scored and recorded as far as it went, then exit 1
+            gave_up, code = err, 0
         finally:
             wall_s = time.monotonic() - started
             with _stop_signals_deferred():
@@ -381,12 +384,12 @@ def evaluate(
         record_out.parent.mkdir(parents=True, exist_ok=True)
         record_out.write_text(json.dumps(record._asdict(), indent=2) + "\n")
     if published_nothing():
-        log.warning(
-            "%s published no estimate (the first frame waited %g s): nothing to score",
-            student_path.name,
-            frame_timeout_s,
+        raise VisualOdomError(
+            f"{student_path.name} published no estimate (the first frame waited {frame_timeout_s:g} s): "
+            f"nothing to score; make your code call WebGUI.showEstimatedPoint for every frame"
         )
-        return 1
+    if gave_up is not None:
+        raise gave_up
     if status.state == "crashed":
         return 1
     _check_complete(runtime.recorder.summary(), frames_total)

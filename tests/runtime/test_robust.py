@@ -183,7 +183,7 @@ def test_a_silent_solution_makes_eval_give_up_within_a_minute(kitti_bag: Path, t
     result = run_cli("eval", kitti_bag, "--solution", solution, timeout=120)
     elapsed = time.monotonic() - started
     line = _one_error_line(result)
-    assert "3 frames in a row" in line and "giving up" in line
+    assert "silent.py published no estimate" in line and "showEstimatedPoint" in line
     assert elapsed < 60, elapsed
 
 
