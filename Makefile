@@ -28,6 +28,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/transport.py
 	$(BIN)/python bench/vo.py
 	$(BIN)/python bench/viewer.py
+	$(BIN)/python bench/eval.py --grade
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info
