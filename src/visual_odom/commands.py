@@ -265,6 +265,7 @@ def grade(
     """Every solution on every bag, as ``eval`` runs them, ``jobs`` at a time (default: one per
     core); a leaderboard, ``results.csv``/``results.json`` and ``index.html`` in ``out``."""
     resolved = resolve_solutions(list(solutions))
+    out = out.resolve()  # the runs' folders are named relative to it
     if not bags:
         raise VisualOdomError("give at least one --bag BAG")
     if calib is not None:
@@ -289,7 +290,7 @@ def grade(
     if parallel < 1:
         raise VisualOdomError(f"--jobs takes a positive number, not {parallel}")
     configure_middleware()  # the domain probes use rclpy in this process
-    runner = grading.Runner(eval_args, timeout_s, out.resolve())
+    runner = grading.Runner(eval_args, timeout_s, out)
     done: list[dict[str, object]] = []
 
     def running() -> str:
