@@ -38,6 +38,7 @@ bench: $(STAMP) cxx
 	$(BIN)/python bench/vo.py
 	$(BIN)/python bench/viewer.py
 	$(BIN)/python bench/cpp.py
+	$(BIN)/python bench/eval.py --grade
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info
