@@ -53,7 +53,7 @@ def _run(
     wall = time.monotonic() - started
     runtime.close()
     lines = (work / "returned.txt").read_text().split()
-    returned = {int(stamp): float(at) for stamp, at in zip(lines[::2], lines[1::2])}
+    returned = {int(stamp): float(at) for stamp, at in zip(lines[::2], lines[1::2], strict=True)}
     return runtime, returned, wall
 
 
@@ -75,25 +75,23 @@ def main() -> None:
         latencies_ms = np.array([(returned[s] - published[s]) * 1e3 for s in returned if s in published])
         lost = sorted(runtime.recorder.published_at.keys() - returned.keys())
         lost = [sorted(published).index(s) for s in lost]
+        hz = 10 * args.rate
         print(
-            f"latency source -> WebGUI.getImage() over {len(latencies_ms)} frames of 1241x376 at {10 * args.rate:g} Hz:"
+            f"latency source -> WebGUI.getImage() over {len(latencies_ms)} frames of 1241x376 at {hz:g} Hz:"
         )
-        print(
-            f"  median {np.median(latencies_ms):.2f} ms, p99 {np.percentile(latencies_ms, 99):.2f} ms, frames lost {lost}"
-        )
+        median, p99 = np.median(latencies_ms), np.percentile(latencies_ms, 99)
+        print(f"  median {median:.2f} ms, p99 {p99:.2f} ms, frames lost {lost}")
 
         runtime, returned, wall = _run(bag, work, args.frames, rate=1.0, lockstep=True)
         summary = runtime.recorder.summary()
         first, last = min(runtime.recorder.published_at.values()), max(runtime.recorder.published_at.values())
         throughput = (summary["frames_with_estimate"] - 1) / (last - first)  # type: ignore[operator]
-        print(
-            f"lockstep with a do-nothing student: {summary['frames_with_estimate']}/{args.frames} frames estimated,"
-        )
+        estimated = summary["frames_with_estimate"]
+        print(f"lockstep with a do-nothing student: {estimated}/{args.frames} frames estimated,")
         turnaround = np.array(runtime.recorder.turnaround_ms())
         print(f"  throughput {throughput:.0f} frames/s (wall {wall:.2f} s including start-up)")
-        print(
-            f"  frame out -> estimate in: median {np.median(turnaround):.2f} ms, p99 {np.percentile(turnaround, 99):.2f} ms"
-        )
+        median, p99 = np.median(turnaround), np.percentile(turnaround, 99)
+        print(f"  frame out -> estimate in: median {median:.2f} ms, p99 {p99:.2f} ms")
     sys.stdout.flush()
 
 
