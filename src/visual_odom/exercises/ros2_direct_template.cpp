@@ -6,7 +6,7 @@
 // stops it. The node receives every frame on /visual_odom/image_raw (bgr8) and the intrinsics on
 // /visual_odom/camera_info (TRANSIENT_LOCAL), and publishes its estimate on
 // /webgui/estimated_point stamped like the frame it belongs to. Ground truth, in bag mode, is on
-// /kitti/gt/pose (BEST_EFFORT). The same file builds against the real rclcpp and cv_bridge.
+// /kitti/gt/pose (BEST_EFFORT). It uses only the real rclcpp and cv_bridge API.
 #ifndef USER_NODE
 #define USER_NODE
 
