@@ -32,6 +32,9 @@ constexpr auto kGtWait = std::chrono::milliseconds(200);
 constexpr auto kCameraInfoWait = std::chrono::seconds(5);
 constexpr auto kPollWait = std::chrono::milliseconds(1);
 constexpr auto kDeliveryWait = std::chrono::milliseconds(2000);
+constexpr auto kMatchWait = std::chrono::seconds(5);
+/// Set by the runtime for a student it paces in lockstep, to the topics it writes (hal.py's LOCKSTEP_ENV).
+constexpr const char* kLockstepEnv = "VISUAL_ODOM_LOCKSTEP";
 constexpr size_t kTruthKept = 2000;  // as bus/truth.py: far more than frames in flight
 
 int64_t stamp_ns(const builtin_interfaces::msg::Time& t) { return int64_t{t.sec} * 1000000000LL + t.nanosec; }
@@ -56,6 +59,7 @@ class HalClient {
     camera_info_sub_ = node_->create_subscription<sensor_msgs::msg::CameraInfo>(
         topics::CAMERA_INFO.name, topics::CAMERA_INFO.qos(),
         [this](const sensor_msgs::msg::CameraInfo& m) { on_camera_info(m); });
+    wait_for_inputs_matched();
     point_pub_ = node_->create_publisher<geometry_msgs::msg::PointStamped>(topics::ESTIMATED_POINT.name,
                                                                           topics::ESTIMATED_POINT.qos());
     pose_pub_ = node_->create_publisher<geometry_msgs::msg::PoseStamped>(topics::ESTIMATED_POSE.name,
@@ -72,11 +76,11 @@ class HalClient {
   void close() {
     if (closed_) return;
     closed_ = true;
-    // Stopped by the runtime: it waits 5 s before SIGKILL, so deliver within less.
-    auto wait = rclcpp::detail::signalled() ? std::chrono::milliseconds(500) : kDeliveryWait;
-    point_pub_->wait_for_all_acked(wait);
-    pose_pub_->wait_for_all_acked(wait);
-    processing_pub_->wait_for_all_acked(wait);
+    if (!rclcpp::detail::signalled()) {  // stopped by the runtime (SIGTERM): nothing to deliver
+      point_pub_->wait_for_all_acked(kDeliveryWait);
+      pose_pub_->wait_for_all_acked(kDeliveryWait);
+      processing_pub_->wait_for_all_acked(kDeliveryWait);
+    }
     executor_->cancel();
     if (spin_thread_.joinable()) spin_thread_.join();
     executor_.reset();
@@ -91,6 +95,35 @@ class HalClient {
     node_.reset();
     context_->shutdown("HAL closed");
     context_.reset();  // the last reference: finalised, which frees the DDS participant
+  }
+
+  /// Lockstep's half of the runtime's handshake (as hal.py): our readers of the topics the runtime
+  /// writes (VISUAL_ODOM_LOCKSTEP) match its writers before our writers exist; the runtime sends
+  /// the first frame once it matched our estimate writer. A BEST_EFFORT reader that has not
+  /// matched yet would drop frame 0's ground truth.
+  void wait_for_inputs_matched() {
+    const char* env = std::getenv(kLockstepEnv);
+    if (env == nullptr || *env == '\0') return;
+    std::string written = std::string(",") + env + ",";
+    std::vector<rclcpp::SubscriptionBase*> inputs;
+    for (rclcpp::SubscriptionBase* s : {static_cast<rclcpp::SubscriptionBase*>(image_sub_.get()),
+                                        static_cast<rclcpp::SubscriptionBase*>(gt_sub_.get()),
+                                        static_cast<rclcpp::SubscriptionBase*>(camera_info_sub_.get())}) {
+      if (written.find(std::string(",") + s->get_topic_name() + ",") != std::string::npos) inputs.push_back(s);
+    }
+    auto deadline = Clock::now() + kMatchWait;
+    while (Clock::now() < deadline) {
+      bool all = true;
+      for (auto* s : inputs) all = all && s->get_publisher_count() >= 1;
+      if (all) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));  // rcl has no event for a matched writer
+    }
+  }
+
+  /// Until a frame arrives that get_image() has not returned yet, or `timeout` (lockstep's tick).
+  void wait_for_new_frame(std::chrono::duration<double> timeout) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait_for(lock, timeout, [this] { return received_ - 1 != returned_index_; });
   }
 
   // --- bus callbacks: store, never compute
@@ -394,7 +427,12 @@ void Frequency::tick(double ideal_rate) {
   if (last_) {
     auto period = std::chrono::duration<double>(1.0 / ideal_rate);
     auto remaining = period - (now - *last_);
-    if (remaining.count() > 0) std::this_thread::sleep_for(remaining);
+    static const bool lockstep = std::getenv(kLockstepEnv) != nullptr && *std::getenv(kLockstepEnv) != '\0';
+    if (remaining.count() > 0 && lockstep) {
+      client().wait_for_new_frame(remaining);  // paced by the runtime: the next frame ends the wait
+    } else if (remaining.count() > 0) {
+      std::this_thread::sleep_for(remaining);
+    }
     now = Clock::now();
     double instant = 1.0 / std::max(std::chrono::duration<double>(now - *last_).count(), 1e-6);
     rate_hz_ = rate_hz_ == 0.0 ? instant : 0.9 * rate_hz_ + 0.1 * instant;
