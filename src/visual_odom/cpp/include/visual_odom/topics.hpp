@@ -28,11 +28,14 @@ inline const Topic CAMERA_INFO{"/visual_odom/camera_info", "sensor_msgs/msg/Came
 inline const Topic ESTIMATED_POINT{"/webgui/estimated_point", "geometry_msgs/msg/PointStamped", reliable_10};
 inline const Topic ESTIMATED_POSE{"/webgui/estimated_pose", "geometry_msgs/msg/PoseStamped", reliable_10};
 inline const Topic IMAGE_DEBUG{"/webgui/image_debug", "sensor_msgs/msg/Image", reliable_10};
+/// 3D points (WebGUI.showPoints in Python; the C++ HAL has no show_points yet).
+inline const Topic POINTS{"/webgui/points", "sensor_msgs/msg/PointCloud2", reliable_10};
 inline const Topic LOOP_RATE{"/webgui/loop_rate", "std_msgs/msg/Float32", reliable_10};
 inline const Topic PROCESSING_TIME{"/webgui/processing_ms", "std_msgs/msg/Float32", reliable_10};
 
-inline const Topic ALL[] = {KITTI_IMAGE, KITTI_CAMERA_INFO, GT_POSE, IMAGE_RAW, CAMERA_INFO, ESTIMATED_POINT,
-                            ESTIMATED_POSE, IMAGE_DEBUG, LOOP_RATE, PROCESSING_TIME};
+inline const Topic ALL[] = {KITTI_IMAGE,     KITTI_CAMERA_INFO, GT_POSE, IMAGE_RAW, CAMERA_INFO,
+                            ESTIMATED_POINT, ESTIMATED_POSE,    IMAGE_DEBUG, POINTS, LOOP_RATE,
+                            PROCESSING_TIME};
 
 /// frame_id of ground truth and estimates: camera 0's optical frame at frame 0.
 inline constexpr const char* WORLD_FRAME_ID = "world";
