@@ -190,7 +190,7 @@ def main() -> None:
                 f"median of {args.runs} run medians {np.median(values):.2f} ms"
             )
         for name in ("template.cpp", "template.py"):
-            print(f"lockstep throughput of {name} (50 Hz loop): {_throughput(bag, EXERCISES / name)}")
+            print(f"lockstep throughput of {name}: {_throughput(bag, EXERCISES / name)}")
         for name, (file_name, _) in readers.items():
             reader = work / f"{file_name}-0" / file_name
             print(f"lockstep throughput of a do-nothing {name} reader: {_throughput(bag, reader)}")
