@@ -481,3 +481,13 @@ def test_frequency_tick_publishes_the_measured_loop_rate(kitti_bag: Path, tmp_pa
     assert result.returncode == 0, result.stdout + result.stderr
     assert wait_until(lambda: len(rates) > 20)
     assert 40.0 < float(np.median(rates[10:])) <= 51.0  # the template's default 50 Hz
+
+
+def test_eval_passes_scale_to_the_cpp_files_that_read_it(tmp_path: Path) -> None:
+    from visual_odom.evaluation.solutions import declares_option
+
+    assert declares_option(EXERCISES / "reference.cpp", "--scale")  # std::strcmp(argv[i], "--scale")
+    assert not declares_option(EXERCISES / "template.cpp", "--scale")
+    commented = tmp_path / "commented.cpp"
+    commented.write_text('// run with --scale gt\n/* "--scale" */\nvoid exercise() {}\n')
+    assert not declares_option(commented, "--scale")

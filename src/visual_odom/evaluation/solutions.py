@@ -12,6 +12,7 @@ import re
 from pathlib import Path
 from typing import NamedTuple
 
+from ..cpp import is_cpp
 from ..errors import StudentCodeError
 
 EXERCISE_FILE = "exercise.py"
@@ -54,15 +55,26 @@ def resolve_solutions(paths: list[Path]) -> list[Solution]:
     return solutions
 
 
+_CXX_COMMENT = re.compile(r"//[^\n]*|/\*.*?\*/", re.DOTALL)
+_CXX_STRING = re.compile(r'"(?:\\.|[^"\\\n])*"')
+
+
 def declares_option(path: Path, option: str) -> bool:
     """A string of the file names ``option``: ``parser.add_argument("--scale", …)``, or the
     docstring of a file that hands its arguments on (``reference_ros2.py`` to the odometer node).
-    Comments do not count, nor longer options (``--scale-factor``)."""
+    Comments do not count, nor longer options (``--scale-factor``). In a C++ file: a string
+    literal outside comments (``std::strcmp(argv[i], "--scale")``)."""
+    named = re.compile(re.escape(option) + r"(?![\w-])")
+    if is_cpp(path):
+        try:
+            text = _CXX_COMMENT.sub(" ", path.read_text(errors="replace"))
+        except OSError:
+            return False
+        return any(named.search(literal) for literal in _CXX_STRING.findall(text))
     try:
         tree = ast.parse(path.read_bytes(), str(path))
     except (SyntaxError, ValueError, OSError):
         return False
-    named = re.compile(re.escape(option) + r"(?![\w-])")
     return any(
         isinstance(node, ast.Constant) and isinstance(node.value, str) and named.search(node.value)
         for node in ast.walk(tree)
