@@ -76,7 +76,7 @@ def ros_node():  # type: ignore[no-untyped-def]
     thread.start()
     yield node
     executor.shutdown(timeout_sec=2)
-    node.destroy_node()
+    node.destroy_node()  # type: ignore[no-untyped-call]
     rclpy.shutdown(context=context)
 
 

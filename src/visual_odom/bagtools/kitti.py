@@ -31,11 +31,14 @@ extra ``message_definitions`` table and ``type_description_hash`` column.
 
 from __future__ import annotations
 
+import os
 import shutil
 import sqlite3
+from collections.abc import Callable
 from contextlib import closing
 from io import StringIO
 from pathlib import Path
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -90,7 +93,7 @@ def _read_poses(path: Path) -> np.ndarray:
 
 def _camera_info(p0: np.ndarray, width: int, height: int, stamp_ns: int) -> bytes:
     msg = _CameraInfo(
-        header=header(stamp_ns, topics.CAMERA_FRAME_ID),
+        header=cast(Any, header(stamp_ns, topics.CAMERA_FRAME_ID)),
         height=height,
         width=width,
         distortion_model="plumb_bob",
@@ -109,7 +112,7 @@ def _pose(pose: np.ndarray, stamp_ns: int) -> bytes:
     x, y, z = (float(v) for v in pose[:, 3])
     qx, qy, qz, qw = quat_xyzw_from_rotation(pose[:, :3])
     msg = _PoseStamped(
-        header=header(stamp_ns, topics.WORLD_FRAME_ID),
+        header=cast(Any, header(stamp_ns, topics.WORLD_FRAME_ID)),
         pose=_Pose(position=_Point(x=x, y=y, z=z), orientation=_Quaternion(x=qx, y=qy, z=qz, w=qw)),
     )
     return bytes(TYPESTORE.serialize_cdr(msg, topics.GT_POSE.type_name))
@@ -176,11 +179,19 @@ def _rewrite_as_humble(bag: Path) -> None:
         )
 
 
-def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = None) -> Path:
-    """Convert a KITTI odometry sequence (its first ``frames`` frames, if given) into a bag.
+def kitti_to_bag(
+    seq_dir: str | Path,
+    out_bag: str | Path,
+    frames: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Convert a KITTI odometry sequence (its first ``frames`` frames, if given) into a bag;
+    ``progress(done, total)`` is called after each frame.
 
     Returns the bag folder ``out_bag``, which must not exist yet; on an error nothing is left
-    behind. ``frames`` beyond the sequence's length converts the whole sequence.
+    behind. ``frames`` beyond the sequence's length converts the whole sequence. The bag is
+    written into a hidden sibling folder and renamed at the end, so a conversion killed on the
+    way (SIGKILL) leaves no half bag under ``out_bag`` for the next command to refuse.
     """
     seq, out = Path(seq_dir), Path(out_bag)
     if frames is not None and frames <= 0:
@@ -189,19 +200,53 @@ def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = 
         raise BagError(f"{out} exists already; remove it or choose another output folder")
     images, times, poses, p0 = _read_sequence(seq)
     count = len(images) if frames is None else min(frames, len(images))
+    partial = out.parent / f".{out.name}.partial-{os.getpid()}"
     try:
-        _write_bag(out, images[:count], times[:count], poses[:count], p0)
-        _rewrite_as_humble(out)
+        shutil.rmtree(partial, ignore_errors=True)
+        _write_bag(partial, images[:count], times[:count], poses[:count], p0, progress=progress)
+        _rewrite_as_humble(partial)
+        _name_files_after(partial, out.name)
+        partial.rename(out)
     except (WriterError, OSError, sqlite3.Error) as err:
-        shutil.rmtree(out, ignore_errors=True)
-        raise BagError(f"cannot write bag {out}: {err}; check the output folder") from err
+        shutil.rmtree(partial, ignore_errors=True)
+        raise BagError(
+            f"cannot write bag {out}: {str(err).replace(str(partial), str(out))}; check the output folder"
+        ) from err
     except BaseException:
-        shutil.rmtree(out, ignore_errors=True)
+        shutil.rmtree(partial, ignore_errors=True)
         raise
     return out
 
 
-def _write_bag(out: Path, images: list[Path], times: np.ndarray, poses: np.ndarray, p0: np.ndarray) -> None:
+def _name_files_after(bag: Path, name: str) -> None:
+    """rosbags names the ``.db3`` after the folder it writes: give it the final folder's name."""
+    metapath = bag / "metadata.yaml"
+    document = YAML(typ="safe").load(metapath.read_text())
+    info = document["rosbag2_bagfile_information"]
+    renamed = []
+    for relative in info["relative_file_paths"]:
+        new = relative.replace(bag.name, name, 1) if relative.startswith(bag.name) else relative
+        if new != relative:
+            (bag / relative).rename(bag / new)
+        renamed.append(new)
+    info["relative_file_paths"] = renamed
+    for file in info.get("files", []):
+        if file["path"].startswith(bag.name):
+            file["path"] = file["path"].replace(bag.name, name, 1)
+    metapath.write_text(_yaml_text(document))
+    with closing(sqlite3.connect(bag / renamed[0])) as db, db:
+        db.execute("UPDATE metadata SET metadata = ?", (_yaml_text(info).strip(),))
+
+
+def _write_bag(
+    out: Path,
+    images: list[Path],
+    times: np.ndarray,
+    poses: np.ndarray,
+    p0: np.ndarray,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
     with Writer(out, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
 
         def connect(topic: topics.Topic, offered: QoSProfile) -> Connection:
@@ -215,10 +260,12 @@ def _write_bag(out: Path, images: list[Path], times: np.ndarray, poses: np.ndarr
         info_conn = connect(topics.KITTI_CAMERA_INFO, topics.RELIABLE_10)
         image_conn = connect(topics.KITTI_IMAGE, topics.RELIABLE_10)
         pose_conn = connect(topics.GT_POSE, topics.BEST_EFFORT_10)
-        for png, t, pose in zip(images, times, poses, strict=True):
+        for done, (png, t, pose) in enumerate(zip(images, times, poses, strict=True), 1):
             stamp_ns = round(float(t) * 1e9)
             image = _read_png(png)
             height, width = image.shape
             writer.write(info_conn, stamp_ns, _camera_info(p0, width, height, stamp_ns))
             writer.write(image_conn, stamp_ns, encode_image(image, stamp_ns, topics.CAMERA_FRAME_ID))
             writer.write(pose_conn, stamp_ns, _pose(pose, stamp_ns))
+            if progress is not None:
+                progress(done, len(images))

@@ -76,6 +76,13 @@ def image_to_bgr(msg: Any, *, writable: bool = True) -> np.ndarray:
     return cv2.cvtColor(pixels, conversion)
 
 
+def image_header(raw: bytes) -> tuple[int, int, int]:
+    """(stamp in ns, width, height) of a raw CDR ``sensor_msgs/msg/Image``, without decoding
+    its pixels (rosbags maps ``data`` onto the buffer: no copy)."""
+    msg: Any = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)
+    return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), int(msg.width), int(msg.height)
+
+
 def decode_image(raw: bytes, *, writable: bool = True) -> tuple[int, np.ndarray]:
     """Raw CDR ``sensor_msgs/msg/Image`` -> (stamp in ns, BGR array); see ``image_to_bgr``."""
     msg: Any = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)

@@ -20,19 +20,20 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.subscription import Subscription
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Float32
 
-RELIABLE_10 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+_qos: Callable[..., QoSProfile] = QoSProfile
+"""rclpy's QoSProfile, typed (its constructor has no annotations)."""
+
+RELIABLE_10 = _qos(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 """rclpy's default QoS: what the exercise's output topics use."""
 
-BEST_EFFORT_10 = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT
-)
+BEST_EFFORT_10 = _qos(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 """Ground truth as KITTI bags record it. A BEST_EFFORT subscriber also receives from RELIABLE
 publishers, so input subscriptions use it to accept either."""
 
-LATCHED_1 = QoSProfile(
+LATCHED_1 = _qos(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
@@ -65,10 +66,21 @@ class Topic(NamedTuple):
         *,
         raw: bool = False,
         callback_group: CallbackGroup | None = None,
+        newest_only: bool = False,
     ) -> Subscription:
-        """A subscription to this topic with its QoS; ``raw``: the callback gets CDR bytes."""
+        """A subscription to this topic with its QoS; ``raw``: the callback gets CDR bytes;
+        ``newest_only``: a history of one message (a display, which bounds what a publisher of
+        huge messages can make the middleware hold for us)."""
+        qos = self.qos
+        if newest_only:
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=1,
+                reliability=qos.reliability,
+                durability=qos.durability,
+            )
         return node.create_subscription(
-            self.msg_type, self.name, callback, self.qos, raw=raw, callback_group=callback_group
+            self.msg_type, self.name, callback, qos, raw=raw, callback_group=callback_group
         )
 
 
@@ -86,6 +98,8 @@ ESTIMATED_POINT = Topic("/webgui/estimated_point", PointStamped, RELIABLE_10)
 ESTIMATED_POSE = Topic("/webgui/estimated_pose", PoseStamped, RELIABLE_10)
 """Optional: the estimate's orientation too (``WebGUI.showEstimatedPose``), for rotation errors."""
 IMAGE_DEBUG = Topic("/webgui/image_debug", Image, RELIABLE_10)
+POINTS = Topic("/webgui/points", PointCloud2, RELIABLE_10)
+"""Optional: 3D points in the estimates' frame (``WebGUI.showPoints``), drawn by the viewer."""
 LOOP_RATE = Topic("/webgui/loop_rate", Float32, RELIABLE_10)
 """The student's loop rate in Hz, as ``Frequency.tick`` measures it."""
 PROCESSING_TIME = Topic("/webgui/processing_ms", Float32, RELIABLE_10)

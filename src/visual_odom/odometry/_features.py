@@ -1,8 +1,9 @@
-"""Corners spread over the image (FAST + bucketing) and their Lucas-Kanade tracks.
+"""Corners spread over the image (Shi-Tomasi or FAST, bucketed) and their Lucas-Kanade tracks.
 
 Bucketing keeps the strongest corners of every grid cell rather than of the whole image: the
 weakly textured road keeps corners too (the ground-plane scale needs them) and no single
-textured building dominates the geometry.
+textured building dominates the geometry. Shi-Tomasi's quality level is relative to the best
+corner of each cell (as goodFeaturesToTrack run per cell), not to the image's.
 
 OpenCV's Python binding cannot hand a pyramid from ``buildOpticalFlowPyramid`` to
 ``calcOpticalFlowPyrLK`` (opencv/opencv#4777), so each LK call builds the pyramids it needs.
@@ -21,31 +22,96 @@ _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.03)
 
 
 class Tracks(NamedTuple):
-    """Corner positions (N×2 float32 pixels) in the keyframe and in the latest frame."""
+    """Corner positions (N×2 float32 pixels) in the keyframe and in the latest frame, and each
+    corner's 3D position (N×3, keyframe optical frame, in units of the motion that brought the
+    odometry to the keyframe; NaN until a motion triangulated it)."""
 
     keyframe: np.ndarray
     latest: np.ndarray
+    structure: np.ndarray
 
     @classmethod
     def empty(cls) -> Tracks:
-        return cls(np.empty((0, 2), np.float32), np.empty((0, 2), np.float32))
+        return cls(np.empty((0, 2), np.float32), np.empty((0, 2), np.float32), np.empty((0, 3)))
 
     @property
     def size(self) -> int:
         return len(self.latest)
 
     def select(self, keep: np.ndarray) -> Tracks:
-        return Tracks(self.keyframe[keep], self.latest[keep])
+        return Tracks(self.keyframe[keep], self.latest[keep], self.structure[keep])
+
+    def added(self, corners: np.ndarray) -> Tracks:
+        """These tracks and new ``corners`` of the latest frame (not triangulated yet)."""
+        unknown = np.full((len(corners), 3), np.nan)
+        return Tracks(
+            np.vstack([self.keyframe, corners]),
+            np.vstack([self.latest, corners]),
+            np.vstack([self.structure, unknown]),
+        )
 
 
 def detect_corners(gray: np.ndarray, existing: np.ndarray, params: OdometryParams) -> np.ndarray:
     """New corners (N×2 float32) for the buckets that the ``existing`` points leave unfilled."""
-    height, width = gray.shape
+    if params.detector == "shi-tomasi":
+        candidates = _shi_tomasi_candidates(gray, params)
+    else:
+        candidates = _fast_candidates(gray, params)
+    return _spread(candidates, existing, gray.shape, params)
+
+
+def _bucket_grid(shape: tuple[int, ...], params: OdometryParams) -> tuple[int, int, int]:
+    """Columns and rows of the bucket grid, and the number of corners each bucket holds."""
+    height, width = shape
+    cols, rows = -(-width // params.bucket_width), -(-height // params.bucket_height)
+    return cols, rows, max(1, round(params.max_features / (cols * rows)))
+
+
+def _bucket_of(points: np.ndarray, cols: int, params: OdometryParams) -> np.ndarray:
+    row, col = points[:, 1] // params.bucket_height, points[:, 0] // params.bucket_width
+    return np.asarray(row * cols + col, np.int64)
+
+
+def _shi_tomasi_candidates(gray: np.ndarray, params: OdometryParams) -> np.ndarray:
+    """Shi-Tomasi corners (goodFeaturesToTrack's minimum-eigenvalue score, local maxima), each
+    at least ``quality_level`` times the best of its bucket, strongest first.
+
+    Scored on the half-resolution image: 4× fewer pixels (the full-image score took ~3.5 ms of
+    an 8 ms budget here) and still corners that LK follows; a corner's keyframe position is
+    where it was found, so refining it with cornerSubPix changed no figure of the table (and
+    took 0.3 ms)."""
+    small = cv2.pyrDown(gray)
+    score = cv2.cornerMinEigenVal(small, 3)
+    peak = (score == cv2.dilate(score, np.ones((3, 3), np.uint8))) & (score >= params.min_eigenvalue)
+    rows, cols_ = np.nonzero(peak)
+    strength = score[rows, cols_]
+    corners = np.column_stack([cols_, rows]).astype(np.float32) * 2 + 0.5
+    cols, grid_rows, _ = _bucket_grid(gray.shape, params)
+    bucket = _bucket_of(corners, cols, params)
+    best = np.zeros(cols * grid_rows, np.float32)
+    np.maximum.at(best, bucket, strength)
+    keep = (strength >= params.quality_level * best[bucket]) & (strength >= params.min_eigenvalue)
+    order = np.argsort(-strength[keep], kind="stable")
+    strongest_first: np.ndarray = corners[keep][order]
+    return strongest_first
+
+
+def _fast_candidates(gray: np.ndarray, params: OdometryParams) -> np.ndarray:
+    """FAST corners, strongest first."""
     keypoints = cv2.FastFeatureDetector.create(params.fast_threshold).detect(gray)
     if not keypoints:
         return np.empty((0, 2), np.float32)
     strongest_first = np.argsort([-kp.response for kp in keypoints], kind="stable")
-    corners = np.asarray(cv2.KeyPoint.convert(keypoints), np.float32)[strongest_first]
+    corners: np.ndarray = np.asarray(cv2.KeyPoint.convert(keypoints), np.float32)[strongest_first]
+    return corners
+
+
+def _spread(
+    corners: np.ndarray, existing: np.ndarray, shape: tuple[int, ...], params: OdometryParams
+) -> np.ndarray:
+    """The strongest ``corners`` (given strongest first) that fill the buckets the ``existing``
+    points leave unfilled, away from the border and from each other."""
+    height, width = shape
     # A corner within a window of the border leaves the image (or the LK window) at once.
     margin = params.lk_window
     inside = np.all((corners >= margin) & (corners < np.array([width, height]) - margin), axis=1)
@@ -64,24 +130,19 @@ def detect_corners(gray: np.ndarray, existing: np.ndarray, params: OdometryParam
     corners = corners[np.sort(first)]
 
     # Bucketing: each bucket takes its strongest corners up to the cap, less the tracks it holds.
-    cols = -(-width // params.bucket_width)
-    num_buckets = cols * -(-height // params.bucket_height)
-    cap = max(1, round(params.max_features / num_buckets))
-
-    def bucket_of(points: np.ndarray) -> np.ndarray:
-        row, col = points[:, 1] // params.bucket_height, points[:, 0] // params.bucket_width
-        return np.asarray(row * cols + col, np.int64)
-
-    buckets = bucket_of(corners)
+    cols, rows, cap = _bucket_grid(shape, params)
+    buckets = _bucket_of(corners, cols, params)
     by_bucket = np.argsort(buckets, kind="stable")
     sorted_buckets = buckets[by_bucket]
     rank = np.arange(len(by_bucket)) - np.searchsorted(sorted_buckets, sorted_buckets)
-    room = cap - np.bincount(bucket_of(existing), minlength=num_buckets)[sorted_buckets]
+    room = cap - np.bincount(_bucket_of(existing, cols, params), minlength=cols * rows)[sorted_buckets]
     new: np.ndarray = corners[np.sort(by_bucket[rank < room])]
     return new
 
 
-def track_corners(previous: np.ndarray, current: np.ndarray, tracks: Tracks, params: OdometryParams) -> Tracks:
+def track_corners(
+    previous: np.ndarray, current: np.ndarray, tracks: Tracks, params: OdometryParams
+) -> Tracks:
     """The tracks found again in ``current``: pyramidal LK forwards, then backwards as a check."""
     if not tracks.size:
         return tracks
@@ -99,4 +160,4 @@ def track_corners(previous: np.ndarray, current: np.ndarray, tracks: Tracks, par
         & (np.linalg.norm(backward - tracks.latest, axis=1) < params.fb_threshold)
         & np.all((forward >= 0) & (forward <= np.array([width - 1, height - 1])), axis=1)
     )
-    return Tracks(tracks.keyframe[keep], forward[keep])
+    return Tracks(tracks.keyframe[keep], forward[keep], tracks.structure[keep])

@@ -2,27 +2,43 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import IO
 
+from .. import cpp
 from ..errors import StudentCodeError
 from .controls import StudentState, StudentStatus
 from .student_main import RUNTIME_PID_ENV
 
 _STOP_GRACE_S = 5.0
+MAX_LINE_CHARS = 2000
+"""A longer line of the student's output is cut here and ends with "…": a print without
+newlines at 5 MB/s grew the runtime by 250 MB (and the page by as much) before this."""
 
 
-def check_student_file(path: str | Path) -> Path:
-    """The student's file, resolved, once it exists and compiles; else one clear error."""
+def check_student_file(path: str | Path, *, build_cpp: bool = True) -> Path:
+    """The student's file, resolved, once it exists and compiles; else one clear error.
+
+    A C++ file is compiled (or found in the build cache) unless ``build_cpp`` is false: with the
+    viewer, its compiler errors go to the console when the runtime starts it, and the runtime serves on.
+    """
     path = Path(path).resolve()
     if not path.is_file():
-        raise StudentCodeError(f"student file {path} does not exist; give the path of your exercise .py file")
+        raise StudentCodeError(
+            f"student file {path} does not exist; give the path of your exercise .py or .cpp file"
+        )
+    if cpp.is_cpp(path):
+        if build_cpp:
+            cpp.build_student(path)
+        return path
     try:
         compile(path.read_bytes(), str(path), "exec")
     except SyntaxError as err:
@@ -30,6 +46,23 @@ def check_student_file(path: str | Path) -> Path:
             f"{path.name}:{err.lineno}: SyntaxError: {err.msg}; fix the file and run again"
         ) from err
     return path
+
+
+def bounded_lines(stream: IO[str], limit: int = MAX_LINE_CHARS) -> Iterator[str]:
+    """The stream's lines without their newline, each cut to ``limit`` characters plus "…";
+    never more than ``limit + 1`` characters in memory, however long a line is."""
+    cutting = False
+    while chunk := stream.readline(limit + 1):
+        ended = chunk.endswith("\n")
+        if cutting:  # the rest of a line already shown
+            cutting = not ended
+            continue
+        text = chunk[:-1] if ended else chunk
+        if len(text) > limit:
+            yield text[:limit] + "…"
+            cutting = not ended
+        else:
+            yield text
 
 
 class StudentProcess:
@@ -41,13 +74,18 @@ class StudentProcess:
         on_line: Callable[[str], None],
         on_exit: Callable[[int], None] | None = None,
         args: tuple[str, ...] = (),
+        env: dict[str, str] | None = None,
     ) -> None:
         self.path = path
         self.args = args
         """Command-line arguments the file sees in ``sys.argv[1:]``."""
+        self.env = dict(env or {})
+        """Set in its environment on top of ours (which it inherits)."""
         self._on_line = on_line
         self._on_exit = on_exit
         self._process: subprocess.Popen[str] | None = None
+        self._build_failed = False
+        """The last start found a C++ file that does not compile (its errors went to the console)."""
         self._lock = threading.Lock()
         self._stopped_by_us: set[int] = set()
         """PIDs of the runs we stopped: their exit is no crash."""
@@ -56,11 +94,19 @@ class StudentProcess:
 
     def start(self) -> None:
         with self._lock:
-            check_student_file(self.path)
             self.exited_at = None
+            if cpp.is_cpp(self.path):
+                command = self._build_cpp()
+                if command is None:
+                    return
+            else:
+                check_student_file(self.path)
+                module = "visual_odom.runtime.student_main"
+                command = [sys.executable, "-u", "-m", module, str(self.path), *self.args]
             self._process = subprocess.Popen(
-                [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path), *self.args],
+                command,
                 cwd=self.path.parent,
+                env={**os.environ, **self.env, RUNTIME_PID_ENV: str(os.getpid())},
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
@@ -68,14 +114,33 @@ class StudentProcess:
                 errors="replace",  # a stray non-UTF-8 byte must not stop the console
                 bufsize=1,
                 start_new_session=True,  # its own process group: stopped as a whole, no orphans
-                env={**os.environ, RUNTIME_PID_ENV: str(os.getpid())},
             )
-            threading.Thread(target=self._pump, args=(self._process,), name="student-output", daemon=True).start()
+            pump = threading.Thread(
+                target=self._pump, args=(self._process,), name="student-output", daemon=True
+            )
+            pump.start()
+
+    def _build_cpp(self) -> list[str] | None:
+        """Compile the C++ file (or take it from the cache); None when it does not compile."""
+        self._build_failed = False
+        try:
+            build = cpp.build_student(self.path, self._on_line)
+        except StudentCodeError as err:
+            self._on_line(f"visual-odom: {err}")
+            self._build_failed = True
+            self._process = None
+            self.exited_at = time.monotonic()
+            if self._on_exit is not None:
+                self._on_exit(1)
+            return None
+        if build.cached:
+            self._on_line(f"visual-odom: {self.path.name} unchanged: using its cached build")
+        return [str(build.executable), *self.args]
 
     def _pump(self, process: subprocess.Popen[str]) -> None:
         assert process.stdout is not None
-        for line in process.stdout:
-            self._on_line(line.rstrip("\n"))
+        for line in bounded_lines(process.stdout):
+            self._on_line(line)
         code = process.wait()
         if process is not self._process:  # an earlier run, replaced by a restart
             return
@@ -107,6 +172,8 @@ class StudentProcess:
     def status(self) -> StudentStatus:
         process = self._process
         if process is None:
+            if self._build_failed:
+                return StudentStatus("crashed", 1, str(self.path))
             return StudentStatus("none", None, str(self.path))
         code = process.poll()
         if code is None:
@@ -116,7 +183,5 @@ class StudentProcess:
 
 
 def _signal_group(process: subprocess.Popen[str], signum: int) -> None:
-    try:
+    with contextlib.suppress(ProcessLookupError):
         os.killpg(process.pid, signum)
-    except ProcessLookupError:
-        pass

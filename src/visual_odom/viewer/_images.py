@@ -6,6 +6,10 @@ in the timeline's ``FrameStore`` and, at a bounded rate, hands the newest image 
 JPEG-encodes it again on that same thread. Viser keeps only the newest value of an image for
 each tab, so a slow browser skips frames instead of queueing them, and nothing here can hold
 up a publisher. While the timeline shows an earlier frame (``show_frame``) the panels hold it.
+
+What a callback keeps is bounded: an image over ``MAX_PIXELS`` is dropped (logged once per
+panel), one over ``KEEP_RAW_PIXELS`` is scaled down on arrival, so a student showing 8000×8000
+frames costs a display-sized image here, not 192 MB per message.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import cv2
 import numpy as np
 import viser
 
-from ..bus.images import decode_image
+from ..bus.images import decode_image, image_header
 from ._frames import FrameStore, PanelName
 
 log = logging.getLogger(__name__)
@@ -30,6 +34,10 @@ MAX_RATE_HZ = 15.0
 DISPLAY_WIDTH = 640
 """Images wider than this are scaled down to it for display."""
 JPEG_QUALITY = 75
+MAX_PIXELS = 4096 * 4096
+"""Larger images are not shown (the panel says why)."""
+KEEP_RAW_PIXELS = 1920 * 1080
+"""Larger images are decoded and scaled to the display width as they arrive, not kept whole."""
 QUEUE_LENGTH = 16
 """Messages a panel holds for the worker; beyond that the oldest goes (its frame is not kept)."""
 
@@ -73,7 +81,10 @@ def display_rgb(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
 class _Panel:
     def __init__(self, handle: viser.GuiImageHandle) -> None:
         self.handle = handle
-        self.pending: deque[bytes] = deque(maxlen=QUEUE_LENGTH)
+        self.pending: deque[bytes | tuple[int, np.ndarray, tuple[int, int]]] = deque(maxlen=QUEUE_LENGTH)
+        """Raw messages, or (stamp, scaled BGR, published size) of those scaled on arrival."""
+        self.reported: set[str] = set()
+        """Kinds of problem already logged (each once per panel)."""
         self.newest_rgb: np.ndarray | None = None
         """Newest frame processed but not yet shown (the rate limit held it)."""
         self.newest_stamp_ns: int | None = None
@@ -106,14 +117,48 @@ class ImagePanels:
     def start(self) -> None:
         self._thread.start()
 
-    def offer(self, name: PanelName, raw: bytes) -> None:
-        """Queue ``raw`` (a serialized ``sensor_msgs/msg/Image``) for the panel."""
+    def offer(self, name: PanelName, raw: bytes) -> int | None:
+        """Queue ``raw`` (a serialized ``sensor_msgs/msg/Image``) for the panel; returns its
+        stamp (ns), None when it is refused."""
+        panel = self._panels[name]
+        try:
+            stamp_ns, width, height = image_header(raw)
+        except Exception as err:  # not even a header: shown as the panel's error
+            self._refuse(panel, "header", f"cannot read this image message: {err}")
+            return None
+        pending: bytes | tuple[int, np.ndarray, tuple[int, int]] = raw
+        if width * height > MAX_PIXELS:
+            self._refuse(
+                panel,
+                "size",
+                f"image of {width}×{height} pixels is over the {MAX_PIXELS // 10**6} MP limit; "
+                "publish a smaller one",
+            )
+            return None
+        if width * height > KEEP_RAW_PIXELS:
+            try:
+                pending = (stamp_ns, display_bgr(decode_image(raw, writable=False)[1]), (width, height))
+            except Exception as err:
+                self._refuse(panel, type(err).__name__, f"cannot show this image: {err}")
+                return None
         with self._cond:
-            panel = self._panels[name]
             if len(panel.pending) == panel.pending.maxlen:
                 panel.dropped += 1
-            panel.pending.append(raw)
+            panel.pending.append(pending)
             self._cond.notify()
+        return stamp_ns
+
+    def _refuse(self, panel: _Panel, kind: str, message: str) -> None:
+        """Say on the panel why its newest image is not shown; log each kind of problem once."""
+        with self._cond:
+            first = kind not in panel.reported
+            panel.reported.add(kind)
+            changed = message != panel.error
+            panel.error = message
+        if first:
+            log.warning("image panel: %s (logged once)", message)
+        if changed:
+            panel.handle.image = placeholder(message)
 
     def show_frame(self, frame: int | None) -> dict[PanelName, bool]:
         """Hold the panels on the stored ``frame`` (None: back to live); per panel, whether
@@ -167,7 +212,9 @@ class ImagePanels:
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
 
-    def _next_job(self) -> tuple[PanelName, _Panel, bytes | None] | None:
+    def _next_job(
+        self,
+    ) -> tuple[PanelName, _Panel, bytes | tuple[int, np.ndarray, tuple[int, int]] | None] | None:
         """Wait for a queued message, or for a held-back newest image to come due (no message);
         None when stopped."""
         with self._cond:
@@ -205,17 +252,19 @@ class ImagePanels:
                 panel.shown += 1
                 panel.stamp_ns = stamp_ns
 
-    def _take(self, name: PanelName, panel: _Panel, raw: bytes) -> bool:
+    def _take(
+        self, name: PanelName, panel: _Panel, raw: bytes | tuple[int, np.ndarray, tuple[int, int]]
+    ) -> bool:
         """Decode and keep one message's frame; False if it is not an image we can show."""
-        try:
-            stamp_ns, bgr = decode_image(raw, writable=False)  # only read: no 1.4 MB copy
-        except Exception as err:  # a bad message must not end the panel: show why instead
-            if str(err) != panel.error:
-                panel.error = str(err)
-                log.warning("image panel: %s", err)
-                panel.handle.image = placeholder(f"cannot show this image: {err}")
-            return False
-        small = display_bgr(bgr)
+        if isinstance(raw, tuple):  # scaled on arrival
+            stamp_ns, small, size = raw
+        else:
+            try:
+                stamp_ns, bgr = decode_image(raw, writable=False)  # only read: no 1.4 MB copy
+            except Exception as err:  # a bad message must not end the panel: show why instead
+                self._refuse(panel, type(err).__name__, f"cannot show this image: {err}")
+                return False
+            small, size = display_bgr(bgr), (bgr.shape[1], bgr.shape[0])
         ok, jpeg = cv2.imencode(".jpg", small, (cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY))
         if ok:
             self._store.add(name, stamp_ns, jpeg.tobytes())
@@ -223,5 +272,5 @@ class ImagePanels:
             panel.error = None
             panel.newest_rgb = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
             panel.newest_stamp_ns = stamp_ns
-            panel.size = (bgr.shape[1], bgr.shape[0])
+            panel.size = size
         return True

@@ -21,6 +21,12 @@ from ._trajectories import Pairs
 
 CONSOLE_LINES = 300
 """Lines of the student's output the console keeps."""
+CONSOLE_LINE_CHARS = 2000
+"""A longer line is cut there and ends with "…" (100 lines of 1 MB crashed the browser's tab)."""
+CONSOLE_CHARS = 100_000
+"""Most characters the console holds; the oldest lines go first."""
+PLOT_POINTS = 1000
+"""Most points sent per plot series; longer runs are thinned evenly."""
 
 
 class Rates(NamedTuple):
@@ -170,27 +176,48 @@ class ConsolePanel:
     """The last lines the student's process printed, each with the time and the source frame,
     a rule at each run start; ``add_line`` and ``add_separator`` are safe from any thread."""
 
-    def __init__(self, gui: viser.GuiApi, max_lines: int = CONSOLE_LINES) -> None:
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        max_lines: int = CONSOLE_LINES,
+        max_line_chars: int = CONSOLE_LINE_CHARS,
+        max_chars: int = CONSOLE_CHARS,
+    ) -> None:
         self._lines: deque[ConsoleLine] = deque(maxlen=max_lines)
+        self._chars = 0
+        self._max_line_chars = max_line_chars
+        self._max_chars = max_chars
         self._lock = threading.Lock()
         self._dirty = True
         self._clear = gui.add_button("Clear console", icon=viser.Icon.ERASER, color="gray")
         self._clear.on_click(lambda _: self.clear())
         self._html = gui.add_html(self._render([]))
 
+    def _append(self, line: ConsoleLine) -> None:
+        """Holds the lock: keep ``line``, dropping the oldest past the character budget."""
+        if len(self._lines) == self._lines.maxlen:
+            self._chars -= len(self._lines[0].text)
+        self._lines.append(line)
+        self._chars += len(line.text)
+        while self._chars > self._max_chars and len(self._lines) > 1:
+            self._chars -= len(self._lines.popleft().text)
+        self._dirty = True
+
     def add_line(self, line: str, frame: int | None = None) -> None:
+        line = line.rstrip("\n")
+        if len(line) > self._max_line_chars:
+            line = line[: self._max_line_chars] + "…"
         with self._lock:
-            self._lines.append(ConsoleLine(time.time(), frame, line.rstrip("\n")))
-            self._dirty = True
+            self._append(ConsoleLine(time.time(), frame, line))
 
     def add_separator(self, text: str, frame: int | None = None) -> None:
         with self._lock:
-            self._lines.append(ConsoleLine(time.time(), frame, text, separator=True))
-            self._dirty = True
+            self._append(ConsoleLine(time.time(), frame, text, separator=True))
 
     def clear(self) -> None:
         with self._lock:
             self._lines.clear()
+            self._chars = 0
             self._dirty = True
 
     def lines(self) -> list[str]:

@@ -29,7 +29,7 @@ import viser
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from ..bus import topics
-from ..bus.messages import point_to_stamped, pose_to_stamped
+from ..bus.messages import FiniteMessages
 from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
 from ..trajectory.metrics import Alignment, umeyama_alignment
 from . import _hints as hints
@@ -38,6 +38,7 @@ from ._frames import FrameStore
 from ._images import JPEG_QUALITY, ImagePanels, placeholder
 from ._legend import ViewPanel
 from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
+from ._points import PointsLayer
 from ._scene import GRID_CELL_M, GRID_SECTION_M, TrajectoryScene
 from ._timeline import Timeline
 from ._trajectories import Pairs, TrajectoryStore
@@ -124,14 +125,21 @@ class Viewer:
         self._images.start()
 
         self._group = MutuallyExclusiveCallbackGroup()
+        self._estimates = FiniteMessages(node, topics.ESTIMATED_POINT.name, log)
+        self._truths = FiniteMessages(node, topics.GT_POSE.name, log)
         self._subscriptions = [
-            topics.IMAGE_RAW.subscription(node, self._on_image, raw=True, callback_group=self._group),
+            topics.IMAGE_RAW.subscription(node, self._on_input_image, raw=True, callback_group=self._group),
             topics.IMAGE_DEBUG.subscription(
-                node, lambda raw: self._images.offer("debug", raw), raw=True, callback_group=self._group
+                node,
+                self._on_debug_image,
+                raw=True,
+                callback_group=self._group,
+                newest_only=True,
             ),
             topics.GT_POSE.subscription(node, self._on_ground_truth, callback_group=self._group),
             topics.ESTIMATED_POINT.subscription(node, self._on_estimate, callback_group=self._group),
             topics.LOOP_RATE.subscription(node, self._on_loop_rate, callback_group=self._group),
+            topics.POINTS.subscription(node, self._points.offer, raw=True, callback_group=self._group),
         ]
         controls.add_console_listener(lambda line: self._console.add_line(line, self._frames.newest()))
         self._server.on_client_connect(self._client_connected)
@@ -153,18 +161,11 @@ class Viewer:
                 grid_section_m=GRID_SECTION_M,
             )
         with gui.add_folder("Images"):
-            input_image = gui.add_image(
-                placeholder(f"waiting for {topics.IMAGE_RAW.name}"),
-                label="Input",
-                format="jpeg",
-                jpeg_quality=JPEG_QUALITY,
-            )
-            debug_image = gui.add_image(
-                placeholder(f"waiting for {topics.IMAGE_DEBUG.name}"),
-                label="Debug",
-                format="jpeg",
-                jpeg_quality=JPEG_QUALITY,
-            )
+            quality = JPEG_QUALITY
+            waiting_input = placeholder(f"waiting for {topics.IMAGE_RAW.name}")
+            input_image = gui.add_image(waiting_input, label="Input", format="jpeg", jpeg_quality=quality)
+            waiting_debug = placeholder(f"waiting for {topics.IMAGE_DEBUG.name}")
+            debug_image = gui.add_image(waiting_debug, label="Debug", format="jpeg", jpeg_quality=quality)
         self._images = ImagePanels({"input": input_image, "debug": debug_image}, self._frames)
         self._status = StatusPanel(gui)
         tabs = gui.add_tab_group()
@@ -189,6 +190,7 @@ class Viewer:
                 downloads=self._downloads,
                 max_upload_bytes=max_upload_bytes,
             )
+            self._points = PointsLayer(self._server)
         with tabs.add_tab("Console", viser.Icon.TERMINAL):
             self._console = ConsolePanel(gui)
         self._scene = TrajectoryScene(self._server)
@@ -207,17 +209,26 @@ class Viewer:
         self._server.stop()
 
     # --- bus callbacks: store only
-    def _on_image(self, raw: bytes) -> None:
-        self._images.offer("input", raw)
+    def _on_debug_image(self, raw: bytes) -> None:
+        self._images.offer("debug", raw)
+
+    def _on_input_image(self, raw: bytes) -> None:
+        stamp_ns = self._images.offer("input", raw)
+        if stamp_ns is not None:
+            self._store.add_frame(stamp_ns)
         now = time.monotonic()
         with self._rate_lock:
             self._frame_times.append(now)
 
     def _on_ground_truth(self, msg: object) -> None:
-        self._store.add_ground_truth(*pose_to_stamped(msg))
+        truth = self._truths.pose(msg)
+        if truth is not None:
+            self._store.add_ground_truth(*truth)
 
     def _on_estimate(self, msg: object) -> None:
-        estimate = point_to_stamped(msg)
+        estimate = self._estimates.point(msg)
+        if estimate is None:
+            return
         self._store.add_estimate(estimate.stamp_ns, estimate.xyz)
         now = time.monotonic()
         with self._rate_lock:
@@ -364,6 +375,7 @@ class Viewer:
         gt = self._store.read_ground_truth(scene.ground_truth.next_read_start())
         est = self._store.read_estimate(scene.estimate.next_read_start())
         scene.update(gt, est, self._store.latest_ground_truth_pose())
+        self._points.refresh(est.generation, scene.estimate.transform)
         size = self._images.size("input")
         if size is not None:
             scene.set_frustum_aspect(size[0] / size[1])
@@ -520,7 +532,7 @@ class Viewer:
             hints=self._timeline.hints_text,
             console_lines=self._console.lines(),
             console_html=self._console.shown_html,
-            uploads_kept=sorted(p.name for p in self._page_controls.upload_folder.iterdir()),
+            uploads_kept=self._page_controls.uploads_kept(),
             alignment_shown=self._alignment_shown,
             estimate_drawn_scale=self._scene.estimate.drawn_scale,
             ground_truth_chunks=self._scene.ground_truth.chunk_count,
