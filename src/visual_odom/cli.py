@@ -13,7 +13,9 @@ from . import commands
 from .bundled import REFERENCE
 from .bus.dds import configure_middleware, exit_process
 from .errors import VisualOdomError
+from .evaluation.grade import DEFAULT_TIMEOUT_S
 from .odometry import SCALE_NAMES
+from .runtime.runtime import LOCKSTEP_TIMEOUT_S
 
 
 def _add_source_options(parser: argparse.ArgumentParser, *, required: bool) -> None:
@@ -47,8 +49,9 @@ def _add_viewer_options(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="visual-odom",
-        description="Runtime, web viewer, bag tools and reference solution of the Visual 3D Odometry "
-        "exercise.",
+        description=(
+            "Runtime, web viewer, bag tools and reference solution of the Visual 3D Odometry exercise."
+        ),
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -92,11 +95,59 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--solution", type=Path, help="HAL or ROS 2-direct file (default: the bundled reference.py)"
     )
-    p.add_argument("--scale", choices=SCALE_NAMES, default="gt", help="passed to the solution as --scale")
+    p.add_argument(
+        "--scale",
+        choices=SCALE_NAMES,
+        help="passed to a solution that has a --scale option (default there: gt)",
+    )
     p.add_argument("--calib", type=Path)
     p.add_argument("--frames", type=int, help="only the first N frames")
     p.add_argument("--json", type=Path, dest="json_out", help="write the metrics here")
-    p.add_argument("--out", type=Path, help="write trajectories (TUM, KITTI) and report.png here")
+    p.add_argument("--out", type=Path, help="write trajectories (TUM, KITTI) and report.png/.svg here")
+    p.add_argument(
+        "--frame-timeout",
+        type=float,
+        default=LOCKSTEP_TIMEOUT_S,
+        metavar="S",
+        help=f"lockstep's wait for each frame's estimate (default {LOCKSTEP_TIMEOUT_S:g} s)",
+    )
+    p.add_argument("--record-json", type=Path, help=argparse.SUPPRESS)  # what grade reads of a run
+
+    p = sub.add_parser(
+        "grade", help="run every solution on every bag as eval does, in parallel, and rank them"
+    )
+    p.add_argument(
+        "solutions",
+        type=Path,
+        nargs="+",
+        metavar="SOLUTION",
+        help="a .py file, or a student's folder with exercise.py inside",
+    )
+    p.add_argument("--bag", type=Path, nargs="+", required=True, action="extend", dest="bags", metavar="BAG")
+    p.add_argument("--scale", choices=SCALE_NAMES, help="passed to the solutions that have a --scale option")
+    p.add_argument("--calib", type=Path)
+    p.add_argument("--frames", type=int, help="only the first N frames of each bag")
+    p.add_argument("--jobs", type=int, help="runs at a time (default: one per core)")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=DEFAULT_TIMEOUT_S,
+        metavar="S",
+        help=f"a run still going after S seconds is stopped (default {DEFAULT_TIMEOUT_S:g})",
+    )
+    p.add_argument(
+        "--frame-timeout",
+        type=float,
+        default=LOCKSTEP_TIMEOUT_S,
+        metavar="S",
+        help=f"lockstep's wait for each frame's estimate (default {LOCKSTEP_TIMEOUT_S:g} s)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("grade-results"),
+        help="results.csv, results.json, index.html and runs/ (default ./grade-results)",
+    )
 
     sub.add_parser(
         "odometer",
@@ -151,6 +202,20 @@ def dispatch(args: argparse.Namespace, student_args: tuple[str, ...] = ()) -> in
             calib=args.calib,
             frames=args.frames,
             json_out=args.json_out,
+            out=args.out,
+            frame_timeout_s=args.frame_timeout,
+            record_out=args.record_json,
+        )
+    if args.command == "grade":
+        return commands.grade(
+            args.solutions,
+            args.bags,
+            scale=args.scale,
+            calib=args.calib,
+            frames=args.frames,
+            jobs=args.jobs,
+            timeout_s=args.timeout,
+            frame_timeout_s=args.frame_timeout,
             out=args.out,
         )
     if args.command == "demo":

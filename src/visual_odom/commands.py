@@ -10,7 +10,8 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -26,10 +27,16 @@ from .bus import topics
 from .bus.dds import MAX_DOMAIN_ID, claim_domain, configure_middleware, domain_in_use, private_domain
 from .calibration import load_calibration
 from .errors import VisualOdomError
+from .evaluation import grade as grading
 from .evaluation import scoring as evaluation
+from .evaluation.grade import RunRecord
+from .evaluation.leaderboard import format_leaderboard, write_results
+from .evaluation.report import ReportTitle
+from .evaluation.solutions import resolve_solutions, solution_options
 from .odometer import PROG, OdometerNode, parameter_overrides_from
+from .progress import Progress
 from .runtime.playback import check_rate
-from .runtime.runtime import Runtime
+from .runtime.runtime import LOCKSTEP_TIMEOUT_S, LockstepGaveUp, Runtime
 from .runtime.student import check_student_file
 from .sources import FrameSource, open_source
 
@@ -140,7 +147,10 @@ def info(bag: Path) -> int:
 
 
 def kitti2bag(seq_dir: Path, out_bag: Path, frames: int | None = None) -> int:
-    written = kitti_to_bag(seq_dir, out_bag, frames=frames)
+    with Progress("kitti2bag", frames, "frames") as bar:
+        written = kitti_to_bag(
+            seq_dir, out_bag, frames=frames, progress=lambda done, total: bar.update(done, total=total)
+        )
     print(f"wrote {written}")
     print(format_info(written))
     return 0
@@ -174,7 +184,8 @@ def run(
     check_source_options(options)
     if gui:
         check_port(port)
-    student_path = check_student_file(student_file) if student_file is not None else None
+    # With the viewer, a C++ file that does not compile shows its errors there and the runtime serves on.
+    student_path = check_student_file(student_file, build_cpp=not gui) if student_file is not None else None
     calib = load_calibration(options.calib) if options.calib is not None else None
     source: FrameSource | None = None
     if not options.live:
@@ -241,12 +252,15 @@ def _check_complete(summary: dict[str, object], frame_count: int | None) -> None
         )
 
 
-def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
-    """Until the input ends (serving a viewer: until Ctrl-C, its normal end, exit 0).
-    130 when a headless run is interrupted."""
+def _serve_until_done(runtime: Runtime, keep_serving: bool, give_up: Callable[[], bool] | None = None) -> int:
+    """Until the input ends (serving a viewer: until Ctrl-C, its normal end, exit 0), until
+    ``give_up()`` says so, or (headless) until the student's process has ended; checked every
+    0.2 s. 130 when a headless run is interrupted."""
     try:
         runtime.start()
         while not runtime.playback.finished.wait(timeout=0.2):
+            if give_up is not None and give_up():
+                return 0
             if not keep_serving and runtime.student_gone():
                 log.info("the student code has ended; stopping")
                 return 0
@@ -272,20 +286,33 @@ def evaluate(
     bag: Path,
     *,
     solution: Path = REFERENCE,
-    scale: str = "gt",
+    scale: str | None = None,
     calib: Path | None = None,
     frames: int | None = None,
     json_out: Path | None = None,
     out: Path | None = None,
+    frame_timeout_s: float = LOCKSTEP_TIMEOUT_S,
+    record_out: Path | None = None,
 ) -> int:
     """Run a solution in lockstep on a bag, headless, and score its trajectory.
 
+    ``scale`` reaches a solution that declares ``--scale`` (``gt`` by default); ``record_out``
+    gets what ``grade`` needs of the run (``evaluation.grade.RunRecord``).
+
     It runs on a private ``ROS_DOMAIN_ID`` it picks itself (a free one; ``run.json`` with
     ``--out`` says which), so nothing else on the machine reaches its solution or its estimates.
-    It gives up when the solution answers none of several frames in a row, and exits 1 (after
-    printing the scores) when fewer frames have an estimate than the bag holds."""
+    It gives up when the solution has published nothing by the first frame's timeout, or answers
+    none of 3 frames in a row, and exits 1 (after printing the scores) when fewer frames have an
+    estimate than the bag holds."""
     check_frames(frames)
+    if not (frame_timeout_s > 0 and math.isfinite(frame_timeout_s)):
+        raise VisualOdomError(f"--frame-timeout must be a positive number of seconds, got {frame_timeout_s}")
     student_path = check_student_file(solution)
+    options = solution_options(student_path, scale)
+    if options.ignored_scale:
+        log.warning(
+            "%s has no --scale option: --scale %s is not passed, it uses its own", student_path.name, scale
+        )
     intrinsics = load_calibration(calib) if calib is not None else None
     source = open_source(bag=bag, max_frames=frames)
     if not source.has_ground_truth:
@@ -293,18 +320,30 @@ def evaluate(
         raise VisualOdomError(
             f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)"
         )
-    with _on_private_domain():
+    gave_up: LockstepGaveUp | None = None
+    with _on_private_domain() as domain:
         runtime = Runtime(
             source,
             calib=intrinsics,
             lockstep=True,
             student_path=student_path,
-            student_args=("--scale", scale),
+            student_args=options.args,
+            lockstep_timeout_s=frame_timeout_s,
             give_up=True,
         )
+        output: deque[str] = deque(maxlen=50)
+        runtime.add_console_listener(output.append)
+
+        def published_nothing() -> bool:
+            """A frame waited out its timeout and no estimate ever came: waiting for the others is no use."""
+            return runtime.recorder.lockstep_timeouts > 0 and not runtime.recorder.estimates
+
         started = time.monotonic()
         try:
-            code = _serve_until_done(runtime, keep_serving=False)
+            with Progress("eval", source.frame_count, "frames", poll=lambda: runtime.playback.frames_emitted):
+                code = _serve_until_done(runtime, keep_serving=False, give_up=published_nothing)
+        except LockstepGaveUp as err:  # scored and recorded all the same, then reported
+            code, gave_up = 0, err
         finally:
             wall_s = time.monotonic() - started
             with _stop_signals_deferred():
@@ -321,17 +360,124 @@ def evaluate(
         time_per_frame_ms=runtime.recorder.time_per_frame_ms(),
         wall_s=wall_s,
     )
-    print(f"{solution.name} --scale {scale} on {bag}:")
+    print(f"{student_path.name} (scale: {options.scale}) on {bag}:")
     print(evaluation.format_table(values))
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(values, indent=2) + "\n")
     if out is not None:
-        evaluation.write_report(out, estimated, truth)
+        title = ReportTitle(student_path.name, Path(bag).name, options.scale)
+        evaluation.write_report(out, estimated, truth, values, title, with_orientation=with_orientation)
         runtime.recorder.write_summary(out)
-    if runtime.student_status().state == "crashed":
+    status = runtime.student_status()
+    if record_out is not None:
+        published = list(runtime.recorder.published_at)
+        estimates = runtime.recorder.estimates
+        student_lines = [line for line in output if line.strip() and not line.startswith("[")]
+        record = RunRecord(
+            metrics=values,
+            devkit=evaluation.devkit_metrics(estimated, truth, with_orientation=with_orientation),
+            scale=options.scale,
+            student_state=status.state,
+            exit_code=status.exit_code,
+            first_missing_frame=next((i for i, s in enumerate(published) if s not in estimates), None),
+            last_output_line=student_lines[-1] if student_lines else None,
+            gave_up=published_nothing(),  # grade: "published nothing"; a later give-up shows as N of M frames
+            domain_id=domain,
+        )
+        record_out.parent.mkdir(parents=True, exist_ok=True)
+        record_out.write_text(json.dumps(record._asdict(), indent=2) + "\n")
+    if published_nothing():
+        raise VisualOdomError(
+            f"{student_path.name} published no estimate (the first frame waited {frame_timeout_s:g} s): "
+            "nothing to score; make it call WebGUI.showEstimatedPoint for every frame"
+        )
+    if gave_up is not None:
+        raise gave_up
+    if status.state == "crashed":
         return 1
     _check_complete(runtime.recorder.summary(), frames_total)
+    return 0
+
+
+def grade(
+    solutions: Sequence[Path],
+    bags: Sequence[Path],
+    *,
+    scale: str | None = None,
+    calib: Path | None = None,
+    frames: int | None = None,
+    jobs: int | None = None,
+    timeout_s: float = grading.DEFAULT_TIMEOUT_S,
+    frame_timeout_s: float = LOCKSTEP_TIMEOUT_S,
+    out: Path = Path("grade-results"),
+) -> int:
+    """Every solution on every bag, as ``eval`` runs them, ``jobs`` at a time (default: one per
+    core); a leaderboard, ``results.csv``/``results.json`` and ``index.html`` in ``out``."""
+    resolved = resolve_solutions(list(solutions))
+    if not bags:
+        raise VisualOdomError("give at least one --bag BAG")
+    if calib is not None:
+        load_calibration(calib)  # a bad file is one error now, not one per run
+    bag_names: list[str] = []
+    frame_counts: list[int] = []
+    for bag in bags:
+        source = open_source(bag=bag, max_frames=frames)
+        if not source.has_ground_truth:
+            raise VisualOdomError(f"{bag} has no {topics.GT_POSE.name}: grading needs ground truth")
+        frame_counts.append(source.frame_count or 0)
+        name = Path(bag).resolve().name
+        bag_names.append(name if name not in bag_names else f"{name}-{len(bag_names) + 1}")
+    all_jobs = [
+        grading.Job(solution, Path(bag).resolve(), bag_name, count, out / "runs" / solution.name / bag_name)
+        for solution in resolved
+        for bag, bag_name, count in zip(bags, bag_names, frame_counts, strict=True)
+    ]
+    eval_args = [
+        *(("--scale", scale) if scale else ()),
+        *(("--calib", str(calib)) if calib else ()),
+        *(("--frames", str(frames)) if frames else ()),
+        "--frame-timeout",
+        str(frame_timeout_s),
+    ]
+    parallel = jobs if jobs is not None else (os.cpu_count() or 1)
+    if parallel < 1:
+        raise VisualOdomError(f"--jobs takes a positive number, not {parallel}")
+    configure_middleware()  # the domain probes use rclpy in this process
+    runner = grading.Runner(eval_args, timeout_s, out.resolve())
+    done: list[dict[str, object]] = []
+
+    def running() -> str:
+        runs = list(runner.frames_done.items())
+        now = [f"{job.solution.name}/{job.bag_name} {k}/{job.frames}" for job, k in runs]
+        return ("running: " + ", ".join(now)) if now else ""
+
+    log.info(
+        "grading %d solutions on %d bags: %d runs, %d at a time; results in %s",
+        len(resolved),
+        len(bags),
+        len(all_jobs),
+        parallel,
+        out,
+    )
+    bar = Progress("grade", len(all_jobs), "runs", poll=lambda: len(done), describe=running, interval_s=0.5)
+    with bar:
+
+        def finished(job: grading.Job, row: dict[str, object]) -> None:
+            done.append(row)
+            if not bar.terminal:
+                log.info("%s on %s: %s", job.solution.name, job.bag_name, row["status"])
+
+        try:
+            rows = grading.run_jobs(all_jobs, runner, parallel, finished)
+        except KeyboardInterrupt:
+            log.info("interrupted: every run stopped, %d of %d were done", len(done), len(all_jobs))
+            raise
+    rows.sort(key=grading.sort_key)
+    print(format_leaderboard(rows))
+    title = f"visual-odom grade: {len(resolved)} solutions on {', '.join(bag_names)}"
+    written = write_results(out, rows, title=title)
+    print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
 

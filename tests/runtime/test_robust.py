@@ -183,8 +183,35 @@ def test_a_silent_solution_makes_eval_give_up_within_a_minute(kitti_bag: Path, t
     result = run_cli("eval", kitti_bag, "--solution", solution, timeout=120)
     elapsed = time.monotonic() - started
     line = _one_error_line(result)
-    assert "3 frames in a row" in line and "giving up" in line
+    assert "silent.py published no estimate" in line, line
     assert elapsed < 60, elapsed
+
+
+STOPS_AFTER_FRAMES = """
+import WebGUI, Frequency
+last, done = -1, 0
+while True:
+    image = WebGUI.getImage()
+    if image is not None and WebGUI.getFrameIndex() != last:
+        last = WebGUI.getFrameIndex()
+        if done < {frames}:
+            WebGUI.showEstimatedPoint([0.0, 0.0, float(done)])
+        done += 1
+    Frequency.tick()
+"""
+
+
+def test_a_solution_that_stops_answering_makes_eval_give_up_after_3_timeouts(
+    kitti_bag: Path, tmp_path: Path
+) -> None:
+    solution = tmp_path / "stops.py"
+    solution.write_text(STOPS_AFTER_FRAMES.format(frames=5))
+    started = time.monotonic()
+    result = run_cli("eval", kitti_bag, "--solution", solution, "--frame-timeout", "2", timeout=120)
+    line = _one_error_line(result)
+    assert "3 frames in a row" in line and "giving up" in line, line
+    assert time.monotonic() - started < 40
+    assert re.search(r"frames_estimated\s+5\b", result.stdout)
 
 
 def test_a_solution_that_quits_early_makes_eval_exit_1_with_the_count(

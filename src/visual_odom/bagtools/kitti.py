@@ -34,9 +34,11 @@ from __future__ import annotations
 import os
 import shutil
 import sqlite3
+from collections.abc import Callable
 from contextlib import closing
 from io import StringIO
 from pathlib import Path
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -91,7 +93,7 @@ def _read_poses(path: Path) -> np.ndarray:
 
 def _camera_info(p0: np.ndarray, width: int, height: int, stamp_ns: int) -> bytes:
     msg = _CameraInfo(
-        header=header(stamp_ns, topics.CAMERA_FRAME_ID),
+        header=cast(Any, header(stamp_ns, topics.CAMERA_FRAME_ID)),
         height=height,
         width=width,
         distortion_model="plumb_bob",
@@ -110,7 +112,7 @@ def _pose(pose: np.ndarray, stamp_ns: int) -> bytes:
     x, y, z = (float(v) for v in pose[:, 3])
     qx, qy, qz, qw = quat_xyzw_from_rotation(pose[:, :3])
     msg = _PoseStamped(
-        header=header(stamp_ns, topics.WORLD_FRAME_ID),
+        header=cast(Any, header(stamp_ns, topics.WORLD_FRAME_ID)),
         pose=_Pose(position=_Point(x=x, y=y, z=z), orientation=_Quaternion(x=qx, y=qy, z=qz, w=qw)),
     )
     return bytes(TYPESTORE.serialize_cdr(msg, topics.GT_POSE.type_name))
@@ -177,8 +179,14 @@ def _rewrite_as_humble(bag: Path) -> None:
         )
 
 
-def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = None) -> Path:
-    """Convert a KITTI odometry sequence (its first ``frames`` frames, if given) into a bag.
+def kitti_to_bag(
+    seq_dir: str | Path,
+    out_bag: str | Path,
+    frames: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Convert a KITTI odometry sequence (its first ``frames`` frames, if given) into a bag;
+    ``progress(done, total)`` is called after each frame.
 
     Returns the bag folder ``out_bag``, which must not exist yet; on an error nothing is left
     behind. ``frames`` beyond the sequence's length converts the whole sequence. The bag is
@@ -195,7 +203,7 @@ def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = 
     partial = out.parent / f".{out.name}.partial-{os.getpid()}"
     try:
         shutil.rmtree(partial, ignore_errors=True)
-        _write_bag(partial, images[:count], times[:count], poses[:count], p0)
+        _write_bag(partial, images[:count], times[:count], poses[:count], p0, progress=progress)
         _rewrite_as_humble(partial)
         _name_files_after(partial, out.name)
         partial.rename(out)
@@ -230,7 +238,15 @@ def _name_files_after(bag: Path, name: str) -> None:
         db.execute("UPDATE metadata SET metadata = ?", (_yaml_text(info).strip(),))
 
 
-def _write_bag(out: Path, images: list[Path], times: np.ndarray, poses: np.ndarray, p0: np.ndarray) -> None:
+def _write_bag(
+    out: Path,
+    images: list[Path],
+    times: np.ndarray,
+    poses: np.ndarray,
+    p0: np.ndarray,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
     with Writer(out, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
 
         def connect(topic: topics.Topic, offered: QoSProfile) -> Connection:
@@ -244,10 +260,12 @@ def _write_bag(out: Path, images: list[Path], times: np.ndarray, poses: np.ndarr
         info_conn = connect(topics.KITTI_CAMERA_INFO, topics.RELIABLE_10)
         image_conn = connect(topics.KITTI_IMAGE, topics.RELIABLE_10)
         pose_conn = connect(topics.GT_POSE, topics.BEST_EFFORT_10)
-        for png, t, pose in zip(images, times, poses, strict=True):
+        for done, (png, t, pose) in enumerate(zip(images, times, poses, strict=True), 1):
             stamp_ns = round(float(t) * 1e9)
             image = _read_png(png)
             height, width = image.shape
             writer.write(info_conn, stamp_ns, _camera_info(p0, width, height, stamp_ns))
             writer.write(image_conn, stamp_ns, encode_image(image, stamp_ns, topics.CAMERA_FRAME_ID))
             writer.write(pose_conn, stamp_ns, _pose(pose, stamp_ns))
+            if progress is not None:
+                progress(done, len(images))

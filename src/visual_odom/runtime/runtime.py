@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -25,6 +26,7 @@ from ..bus.dds import configure_middleware
 from ..bus.images import encode_image
 from ..bus.messages import FiniteMessages
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
+from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import SourceStatus, StudentStatus
@@ -74,20 +76,8 @@ def camera_info_message(intrinsics: CameraIntrinsics) -> CameraInfo:
     msg.d = [0.0] * 5
     msg.k = [float(v) for v in intrinsics.matrix.reshape(-1)]
     msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    msg.p = [
-        intrinsics.fx,
-        0.0,
-        intrinsics.cx,
-        0.0,
-        0.0,
-        intrinsics.fy,
-        intrinsics.cy,
-        0.0,
-        0.0,
-        0.0,
-        1.0,
-        0.0,
-    ]
+    fx, fy, cx, cy = intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
+    msg.p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     return msg
 
 
@@ -127,6 +117,7 @@ class Runtime:
         self._calib = calib
         self._bridge = bridge
         self._lockstep_timeout_s = lockstep_timeout_s
+        self._lockstep = lockstep
         self._console_listeners: list[Callable[[str], None]] = []
         self._sources: dict[str, FrameSource] = {}
         self._passthrough: dict[str, object] = {}
@@ -137,7 +128,7 @@ class Runtime:
         self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node) if bridge else None
         self._points = FiniteMessages(self.node, topics.ESTIMATED_POINT.name, log)
         self._poses = FiniteMessages(self.node, topics.ESTIMATED_POSE.name, log)
-        topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
+        self._estimate_sub = topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
         topics.ESTIMATED_POSE.subscription(self.node, self._on_estimated_pose)
         topics.PROCESSING_TIME.subscription(
             self.node, lambda msg: self.recorder.add_processing_time(msg.data)
@@ -148,8 +139,10 @@ class Runtime:
         self.playback = Playback(
             source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None
         )
+        written = [topics.IMAGE_RAW.name, topics.CAMERA_INFO.name, *self._passthrough]
+        student_env = {LOCKSTEP_ENV: ",".join(written)} if lockstep else {}
         self.student = (
-            StudentProcess(student_path, self._console_line, self._student_exited, student_args)
+            StudentProcess(student_path, self._console_line, self._student_exited, student_args, student_env)
             if student_path
             else None
         )
@@ -194,7 +187,21 @@ class Runtime:
             time.sleep(0.02)  # rclpy offers no event for a new subscriber
         # Our writers have matched the student's readers; give the readers the same moment to
         # match our writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
-        time.sleep(DISCOVERY_SETTLE_S)
+        # In lockstep the HAL tells us when: its estimate writer appears once its readers matched
+        # ours (hal.py). That handshake took 74–87 ms in place of the 1 s settle, which was
+        # 1.0 s of a 5.6 s eval of 300 frames (bench/eval.py).
+        settled = time.monotonic() + DISCOVERY_SETTLE_S
+        while self._lockstep and time.monotonic() < settled:
+            if self._hal_writer_matched():
+                return
+            time.sleep(0.005)
+        time.sleep(max(0.0, settled - time.monotonic()))
+
+    def _hal_writer_matched(self) -> bool:
+        """A HAL's estimate writer is in the graph and our reader has matched it."""
+        writers = self.node.get_publishers_info_by_topic(topics.ESTIMATED_POINT.name)
+        matched: int = self._estimate_sub.get_publisher_count()
+        return any(w.node_name == HAL_NODE_NAME for w in writers) and matched >= len(writers)
 
     def _student_listens(self) -> bool:
         """Some other node (not ours: the viewer shares it) subscribes to an input topic, and
@@ -205,11 +212,8 @@ class Runtime:
         }
         for name, publisher in publishers.items():
             readers = self.node.get_subscriptions_info_by_topic(name)
-            foreign = [
-                r
-                for r in readers
-                if (r.node_name, r.node_namespace) != (self.node.get_name(), self.node.get_namespace())
-            ]
+            ours = (self.node.get_name(), self.node.get_namespace())
+            foreign = [r for r in readers if (r.node_name, r.node_namespace) != ours]
             if foreign and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
                 return True
         return False
@@ -256,9 +260,8 @@ class Runtime:
             if item.frame.number == 0:
                 self._publish_intrinsics(item.frame)
             self.recorder.add_frame(item.frame.stamp_ns)
-            self._image_pub.publish(
-                encode_image(item.frame.image, item.frame.stamp_ns, topics.CAMERA_FRAME_ID)
-            )
+            frame = item.frame
+            self._image_pub.publish(encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID))
 
     def _publish_intrinsics(self, first: Frame) -> None:
         intrinsics = resolve_intrinsics(self.playback.source, self._calib, first)
@@ -349,9 +352,9 @@ class Runtime:
         if code == 0:
             message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
         else:
-            message = (
-                f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
-            )
+            how = f"exit code {code}" if code > 0 else _signal_name(-code)  # a C++ crash: SIGSEGV
+            name = self.student.path.name  # type: ignore[union-attr]
+            message = f"student code {name} crashed ({how}); the runtime keeps serving"
         log.log(logging.WARNING if code else logging.INFO, message)
         for listener in list(self._console_listeners):
             listener(f"[visual-odom] {message}")
@@ -426,3 +429,11 @@ def _rclpy_type(msgtype: str) -> type:
     module = importlib.import_module(f"{package}.msg")
     msg_type: type = getattr(module, name)
     return msg_type
+
+
+def _signal_name(signum: int) -> str:
+    """``SIGSEGV`` for 11: how a student process killed by a signal (a C++ crash) is reported."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
