@@ -253,9 +253,8 @@ def _check_complete(summary: dict[str, object], frame_count: int | None) -> None
 
 
 def _serve_until_done(runtime: Runtime, keep_serving: bool, give_up: Callable[[], bool] | None = None) -> int:
-    """Until the input ends (serving a viewer: until Ctrl-C, its normal end, exit 0), until
-    ``give_up()`` says so, or (headless) until the student's process has ended; checked every
-    0.2 s. 130 when a headless run is interrupted."""
+    """Until the input ends (serving a viewer: until Ctrl-C, its normal end, exit 0), the student's
+    process ends (headless), or ``give_up()`` says so. 130 when a headless run is interrupted."""
     try:
         runtime.start()
         while not runtime.playback.finished.wait(timeout=0.2):
@@ -320,8 +319,7 @@ def evaluate(
         raise VisualOdomError(
             f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)"
         )
-    gave_up: LockstepGaveUp | None = None
-    with _on_private_domain() as domain:
+    with _on_private_domain() as domain_id:
         runtime = Runtime(
             source,
             calib=intrinsics,
@@ -339,11 +337,12 @@ def evaluate(
             return runtime.recorder.lockstep_timeouts > 0 and not runtime.recorder.estimates
 
         started = time.monotonic()
+        gave_up: LockstepGaveUp | None = None
         try:
             with Progress("eval", source.frame_count, "frames", poll=lambda: runtime.playback.frames_emitted):
                 code = _serve_until_done(runtime, keep_serving=False, give_up=published_nothing)
-        except LockstepGaveUp as err:  # scored and recorded all the same, then reported
-            code, gave_up = 0, err
+        except LockstepGaveUp as err:  # scored and recorded as far as it went, then exit 1
+            gave_up, code = err, 0
         finally:
             wall_s = time.monotonic() - started
             with _stop_signals_deferred():
@@ -382,15 +381,15 @@ def evaluate(
             exit_code=status.exit_code,
             first_missing_frame=next((i for i, s in enumerate(published) if s not in estimates), None),
             last_output_line=student_lines[-1] if student_lines else None,
-            gave_up=published_nothing(),  # grade: "published nothing"; a later give-up shows as N of M frames
-            domain_id=domain,
+            gave_up=published_nothing(),
+            domain_id=domain_id,
         )
         record_out.parent.mkdir(parents=True, exist_ok=True)
         record_out.write_text(json.dumps(record._asdict(), indent=2) + "\n")
     if published_nothing():
         raise VisualOdomError(
             f"{student_path.name} published no estimate (the first frame waited {frame_timeout_s:g} s): "
-            "nothing to score; make it call WebGUI.showEstimatedPoint for every frame"
+            f"nothing to score; make your code call WebGUI.showEstimatedPoint for every frame"
         )
     if gave_up is not None:
         raise gave_up
@@ -415,6 +414,7 @@ def grade(
     """Every solution on every bag, as ``eval`` runs them, ``jobs`` at a time (default: one per
     core); a leaderboard, ``results.csv``/``results.json`` and ``index.html`` in ``out``."""
     resolved = resolve_solutions(list(solutions))
+    out = out.resolve()  # the runs' folders are named relative to it
     if not bags:
         raise VisualOdomError("give at least one --bag BAG")
     if calib is not None:
@@ -444,7 +444,7 @@ def grade(
     if parallel < 1:
         raise VisualOdomError(f"--jobs takes a positive number, not {parallel}")
     configure_middleware()  # the domain probes use rclpy in this process
-    runner = grading.Runner(eval_args, timeout_s, out.resolve())
+    runner = grading.Runner(eval_args, timeout_s, out)
     done: list[dict[str, object]] = []
 
     def running() -> str:

@@ -40,9 +40,6 @@ _GT_WAIT_S = 0.2
 _CAMERA_INFO_WAIT_S = 5.0
 _POLL_WAIT_S = 0.001
 _DELIVERY_WAIT_S = 2.0
-SHOWN_PIXELS = 1920 * 1080
-"""``showImage`` scales larger images down to this many pixels before they go on the bus: the
-viewer shows 640 wide, and 8000×8000 debug frames took the runtime to 1.67 GB."""
 _MATCH_WAIT_S = 5.0
 
 HAL_NODE_NAME = "webgui_hal"
@@ -54,6 +51,9 @@ LOCKSTEP_ENV = "VISUAL_ODOM_LOCKSTEP"
 """Set by the runtime for a student process it paces in lockstep (``eval``, ``grade``,
 ``run --lockstep``) to the topics it writes, comma-separated: the HAL's readers match those
 before its writers exist, and ``Frequency.tick`` ends its sleep as soon as the next frame is there."""
+SHOWN_PIXELS = 1920 * 1080
+"""``showImage`` scales larger images down to this many pixels before they go on the bus: the
+viewer shows 640 wide, and 8000×8000 debug frames took the runtime to 1.67 GB."""
 
 
 class _SharedDefaultContext(Context):
