@@ -19,9 +19,11 @@ def getImage() -> "_np.ndarray | None":
 
 
 def getFrameIndex() -> int:
-    """Number of the frame getImage() last returned (0, 1, 2, … in arrival order; -1 before any).
+    """The source's number of the frame getImage() last returned: 0, 1, 2, … within the current
+    pass of the bag or video (0 again after a rewind or a loop); -1 before any.
 
-    The loop runs faster (50 Hz) than frames arrive (10 Hz): the same index means the same frame."""
+    The loop runs faster (50 Hz) than frames arrive (10 Hz): the same index means the same frame.
+    A jump of more than one means your loop missed frames (it was busy): see Lockstep."""
     return _hal.client().frame_index()
 
 

@@ -63,10 +63,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lockstep", action="store_true", help="hand each frame once; wait for its estimate")
     p.add_argument("--out", type=Path, help="write estimated.tum, groundtruth.tum and run.json here")
     p.add_argument("--no-gui", action="store_true", help="no web viewer")
+    p.add_argument("--no-reload", action="store_true", help="do not start a new run when FILE is saved")
+    p.add_argument("--no-wait", action="store_true", help="play at once, before FILE subscribes to the input")
     _add_viewer_options(p)
 
     p = sub.add_parser("serve", help="runtime and viewer with no student code (for nodes started elsewhere)")
     _add_source_options(p, required=True)
+    p.add_argument("--no-wait", action="store_true", help="play at once, before a node subscribes")
     _add_viewer_options(p)
 
     p = sub.add_parser("eval", help="run a solution (default: the reference) in lockstep on a bag and score it")
@@ -105,9 +108,12 @@ def dispatch(args: argparse.Namespace, student_args: tuple[str, ...] = ()) -> in
         return commands.run(
             args.file, _source_options(args), student_args=student_args, lockstep=args.lockstep, out=args.out,
             gui=not args.no_gui, host=args.host, port=args.port,
+            reload=not args.no_reload, wait=not args.no_wait,
         )
     if args.command == "serve":
-        return commands.run(None, _source_options(args), gui=True, host=args.host, port=args.port)
+        return commands.run(
+            None, _source_options(args), gui=True, host=args.host, port=args.port, wait=not args.no_wait
+        )
     if args.command == "eval":
         return commands.evaluate(
             args.bag,

@@ -23,7 +23,7 @@ from .calibration import load_calibration
 from .errors import VisualOdomError
 from .evaluation import scoring as evaluation
 from .odometer import PROG, OdometerNode, parameter_overrides_from
-from .runtime.runtime import Runtime
+from .runtime.runtime import SUBSCRIBER_WAIT_S, Runtime
 from .runtime.student import check_student_file
 from .sources import FrameSource, open_source
 
@@ -60,7 +60,7 @@ def kitti2bag(seq_dir: Path, out_bag: Path, frames: int | None = None) -> int:
 def play(bag: Path, rate: float = 1.0, loop: bool = False, start_s: float = 0.0) -> int:
     """Publish a bag's topics live with their recorded QoS, like ``ros2 bag play``."""
     source = open_source(bag=bag, start_s=start_s)
-    runtime = Runtime(source, rate=rate, loop=loop, bridge=False)
+    runtime = Runtime(source, rate=rate, loop=loop, bridge=False, wait_for_listener=False)
     log.info("playing %s at rate %g%s; Ctrl-C stops", bag, rate, ", looping" if loop else "")
     return _serve_until_done(runtime, keep_serving=False)
 
@@ -75,8 +75,13 @@ def run(
     gui: bool = True,
     host: str = "127.0.0.1",
     port: int = 8080,
+    reload: bool = True,
+    wait: bool = True,
 ) -> int:
-    """Run the student's file (or nothing: ``serve``) against the chosen input."""
+    """Run the student's file (or nothing: ``serve``) against the chosen input.
+
+    ``reload``: each saved change to the file is a new run from frame 0. ``wait``: frame 0
+    waits until the student (with no student: any node) subscribes, or Play in the viewer."""
     student_path = check_student_file(student_file) if student_file is not None else None
     calib = load_calibration(options.calib) if options.calib is not None else None
     source: FrameSource | None = None
@@ -92,6 +97,9 @@ def run(
         lockstep=lockstep,
         student_path=student_path,
         student_args=student_args,
+        wait_for_listener=wait,
+        hold_timeout_s=None if gui else SUBSCRIBER_WAIT_S,
+        reload=reload,
     )
     viewer = None
     try:
@@ -115,9 +123,22 @@ def run(
             summary["frames_with_estimate"],
             f"; wrote {out}" if out is not None else "",
         )
+        if student_path is not None:
+            log.info("%s", skipped_words(summary["frames_skipped"], summary["frames_published"]))  # type: ignore[arg-type]
     if student_path is not None and runtime.student_status().state == "crashed":
         return 1
     return code
+
+
+def skipped_words(skipped: int, published: int) -> str:
+    """How many frames the student never saw, and what to do about it."""
+    if skipped == 0:
+        return "the student skipped no frame"
+    percent = 100.0 * skipped / max(published, 1)
+    return (
+        f"the student skipped {skipped} of {published} frames ({percent:.0f} %): it was busy when they came; "
+        "--lockstep hands over every frame"
+    )
 
 
 def _serve_until_done(runtime: Runtime, keep_serving: bool) -> int:
@@ -160,8 +181,12 @@ def evaluate(
     intrinsics = load_calibration(calib) if calib is not None else None
     source = open_source(bag=bag, max_frames=frames)
     if not source.has_ground_truth:
-        raise VisualOdomError(f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)")
-    runtime = Runtime(source, calib=intrinsics, lockstep=True, student_path=student_path, student_args=("--scale", scale))
+        raise VisualOdomError(
+            f"{bag} has no {topics.GT_POSE.name}: eval needs ground truth (use run for videos)"
+        )
+    runtime = Runtime(
+        source, calib=intrinsics, lockstep=True, student_path=student_path, student_args=("--scale", scale)
+    )
     started = time.monotonic()
     try:
         code = _serve_until_done(runtime, keep_serving=False)

@@ -11,6 +11,7 @@ import atexit
 import math
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
@@ -36,6 +37,7 @@ _GT_WAIT_S = 0.2
 _CAMERA_INFO_WAIT_S = 5.0
 _POLL_WAIT_S = 0.001
 _DELIVERY_WAIT_S = 2.0
+_FRAME_NUMBERS_KEPT = 2000
 
 
 class _SharedDefaultContext(Context):
@@ -72,8 +74,11 @@ class HalClient:
         self._returned_index = -1
         self._returned_stamp_ns: int | None = None
         self._ground_truth = TruthBuffer()
+        self._frame_numbers: OrderedDict[int, int] = OrderedDict()
+        """The source's number of each frame, by stamp (the runtime sends it before the frame)."""
         self._camera_matrix: np.ndarray | None = None
         node = self._node
+        topics.FRAME_NUMBER.subscription(node, self._on_frame_number)
         topics.IMAGE_RAW.subscription(node, self._on_image, raw=True)
         topics.GT_POSE.subscription(node, self._on_pose)
         topics.CAMERA_INFO.subscription(node, self._on_camera_info)
@@ -119,6 +124,15 @@ class HalClient:
             self._received += 1
             self._lock.notify_all()
 
+    def _on_frame_number(self, msg: object) -> None:
+        stamp_ns, number = msg.data[:2]  # type: ignore[attr-defined]
+        with self._lock:
+            self._frame_numbers[int(stamp_ns)] = int(number)
+            self._frame_numbers.move_to_end(int(stamp_ns))
+            while len(self._frame_numbers) > _FRAME_NUMBERS_KEPT:
+                self._frame_numbers.popitem(last=False)
+            self._lock.notify_all()
+
     def _on_pose(self, msg: object) -> None:
         with self._lock:
             self._ground_truth.add(msg)
@@ -147,7 +161,15 @@ class HalClient:
         return image
 
     def frame_index(self) -> int:
-        return self._returned_index
+        """The source's number of the frame getImage() last returned, within the current pass
+        (0 after a rewind); -1 before any. Without the runtime's numbers: frames received."""
+        stamp_ns = self._returned_stamp_ns
+        if stamp_ns is None:
+            return -1
+        with self._lock:
+            if stamp_ns not in self._frame_numbers and self._frame_numbers:
+                self._lock.wait_for(lambda: stamp_ns in self._frame_numbers, timeout=_GT_WAIT_S)
+            return self._frame_numbers.get(stamp_ns, self._returned_index)
 
     def frame_stamp(self) -> float | None:
         return None if self._returned_stamp_ns is None else self._returned_stamp_ns / 1e9

@@ -18,7 +18,10 @@ from visual_odom.viewer._panels import (
     errors_of,
     metrics_markdown,
     progress_percent,
+    skipped_banner,
+    source_banner,
     source_markdown,
+    student_banner,
     student_markdown,
 )
 from visual_odom.viewer._scene import CHUNK_SEGMENTS, Polyline, TrajectoryScene
@@ -207,9 +210,33 @@ def test_status_texts() -> None:
     live = status._replace(kind="live", frame_count=None, paused=True)
     assert "of" not in source_markdown(live, Rates(None, None)).split("\n")[1]
     assert progress_percent(live) is None
-    assert "exited with code 3" in student_markdown(StudentStatus("exited", 3, "/x/my.py"))
-    assert "crashed (code 1)" in student_markdown(StudentStatus("crashed", 1, "/x/my.py"))
+    assert "finished (exit 0)" in student_markdown(StudentStatus("finished", 0, "/x/my.py"))
+    assert "stopped by you" in student_markdown(StudentStatus("stopped", 0, "/x/my.py"))
+    crash = StudentStatus("crashed", 1, "/x/my.py", "ZeroDivisionError: bug (my.py:14)")
+    assert "crashed (exit code 1): ZeroDivisionError: bug (my.py:14)" in student_markdown(crash)
+    assert "crashed (killed by SIGKILL)" in student_markdown(StudentStatus("crashed", -9, "/x/my.py"))
+    assert "could not start: my.py:2: SyntaxError" in student_markdown(
+        StudentStatus("could not start", None, "/x/my.py", "my.py:2: SyntaxError: invalid syntax")
+    )
     assert "running" in student_markdown(StudentStatus("running", None, "/x/my.py"))
+    stalled = StudentStatus("running", None, "/x/my.py", no_estimate_s=8.4)
+    assert "running, no estimate for 8 s" in student_markdown(stalled)
+    assert (
+        "no estimate for 8 s" in student_banner(stalled)
+        and student_banner(StudentStatus("running", None, "/x")) == ""
+    )
+    assert "crashed" in student_banner(crash) and "visual-odom-error" in student_banner(crash)
+
+
+def test_skipped_frames_are_shown_prominently_past_a_few_percent() -> None:
+    status = SourceStatus("bag kitti", "bag", 100, 300, 10.0, 1.0, False, False, False, True)
+    assert skipped_banner(status) == ""
+    assert "visual-odom-info" in skipped_banner(status._replace(frames_skipped=2))
+    warning = skipped_banner(status._replace(frames_skipped=25))
+    assert "visual-odom-warning" in warning and "skipped 25 of 100 frames (25 %)" in warning
+    assert "Lockstep" in warning
+    waiting = source_banner(status._replace(waiting_for="exercise.py to subscribe to /visual_odom/image_raw"))
+    assert "Waiting for exercise.py to subscribe" in waiting and "Play" in waiting
 
 
 def test_the_console_keeps_the_last_lines_escaped(server) -> None:  # type: ignore[no-untyped-def]

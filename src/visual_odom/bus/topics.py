@@ -21,7 +21,7 @@ from rclpy.qos import (
 )
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Float32
+from std_msgs.msg import Float32, Int64MultiArray
 
 RELIABLE_10 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 """rclpy's default QoS: what the exercise's output topics use."""
@@ -80,6 +80,9 @@ GT_POSE = Topic("/kitti/gt/pose", PoseStamped, BEST_EFFORT_10)
 # Output of the runtime: every input frame as bgr8, whatever the source; the intrinsics.
 IMAGE_RAW = Topic("/visual_odom/image_raw", Image, RELIABLE_10)
 CAMERA_INFO = Topic("/visual_odom/camera_info", CameraInfo, LATCHED_1)
+FRAME_NUMBER = Topic("/visual_odom/frame_number", Int64MultiArray, RELIABLE_10)
+"""``data = [stamp_ns, k]``: the frame stamped ``stamp_ns`` is frame ``k`` of the source's current
+pass (0 after a rewind). Sent just before that frame on ``IMAGE_RAW``; the HAL's getFrameIndex()."""
 
 # Output of the student, for the viewer and the recorder.
 ESTIMATED_POINT = Topic("/webgui/estimated_point", PointStamped, RELIABLE_10)

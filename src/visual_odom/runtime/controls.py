@@ -6,14 +6,20 @@ interface carries only what is not on the bus: source and student-process contro
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Callable
 from pathlib import Path
 from typing import Literal, NamedTuple, Protocol
 
 from ..sources import SourceKind
 
-StudentState = Literal["none", "running", "exited", "crashed"]
-"""No student file; its process runs; it ended with 0 or was stopped by us; it failed."""
+StudentState = Literal["none", "running", "finished", "crashed", "stopped", "could not start"]
+"""No student file; its process runs; it ended by itself with exit code 0; it ended otherwise
+(an exception, an exit code, a signal); we stopped it; it could not be started (its file is
+missing or does not compile)."""
+
+STALL_S = 3.0
+"""A running student with frames coming and no estimate for this long reads "no estimate for N s"."""
 
 
 class SourceStatus(NamedTuple):
@@ -21,7 +27,7 @@ class SourceStatus(NamedTuple):
     """What is playing, e.g. ``bag kitti00.db3`` or ``video creek.mp4``."""
     kind: SourceKind
     frame_index: int
-    """Frames published so far from this source (since its last restart)."""
+    """Frames published so far in this pass (since the last rewind)."""
     frame_count: int | None
     """Frames the source holds; ``None`` where unknown (live)."""
     rate_hz: float
@@ -32,12 +38,55 @@ class SourceStatus(NamedTuple):
     loop: bool
     finished: bool
     has_ground_truth: bool
+    run: int = 0
+    """Counts the runs from frame 0 (Run, a source switch, a reload on save): a new value is a
+    new run, whose trajectories start empty."""
+    waiting_for: str | None = None
+    """What the source holds its first frame for (someone to listen), in words; None when not waiting."""
+    lockstep: bool = False
+    frames_skipped: int = 0
+    """Frames of this pass that went out and got no estimate while a later frame got one: the
+    student was busy and never saw them."""
 
 
 class StudentStatus(NamedTuple):
     state: StudentState
     exit_code: int | None
     path: str | None
+    error: str | None = None
+    """Crashed: the exception's last line (with file:line); could not start: why."""
+    no_estimate_s: float | None = None
+    """Running with frames coming and no estimate for this long (at least ``STALL_S``); else None."""
+
+
+def describe_student(status: StudentStatus) -> str:
+    """The student's state in words, the same in the page and the terminal."""
+    if status.state == "running":
+        if status.no_estimate_s is not None:
+            return f"running, no estimate for {status.no_estimate_s:.0f} s"
+        return "running"
+    if status.state == "finished":
+        return "finished (exit 0)"
+    if status.state == "stopped":
+        return "stopped by you"
+    if status.state == "could not start":
+        return f"could not start: {status.error}" if status.error else "could not start"
+    if status.state == "crashed":
+        text = f"crashed ({exit_description(status.exit_code)})"
+        return f"{text}: {status.error}" if status.error else text
+    return "none"
+
+
+def exit_description(code: int | None) -> str:
+    """``exit code 1`` or, for a process ended by a signal, ``killed by SIGKILL``."""
+    if code is None:
+        return "no exit code"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
 
 
 class RuntimeControls(Protocol):
@@ -46,7 +95,19 @@ class RuntimeControls(Protocol):
 
     def pause(self) -> None: ...
     def resume(self) -> None: ...
-    def restart_source(self) -> None: ...
+    def run_from_start(self) -> None:
+        """A new run: stop the student, rewind the source to frame 0, forget what was recorded,
+        start the student (which re-reads its file)."""
+        ...
+
+    def restart_source(self) -> None:
+        """Rewind the source alone: the student keeps running with its state."""
+        ...
+
+    def set_lockstep(self, on: bool) -> None:
+        """Hand each frame over once and wait for its estimate (a new run from frame 0)."""
+        ...
+
     def set_playback_rate(self, rate: float) -> None: ...
     def set_loop(self, loop: bool) -> None: ...
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import partial
 
 from ..errors import VisualOdomError
@@ -31,14 +31,20 @@ class Playback:
         rate: float = 1.0,
         loop: bool = False,
         gate: Callable[[Frame], None] | None = None,
+        lockstep: bool | None = None,
+        paused: bool = False,
+        on_pass_start: Callable[[FrameSource, Frame], None] | None = None,
     ) -> None:
         _check_rate(rate)
         self.source = source
         self._emit = emit
         self._gate = gate
+        self.lockstep = gate is not None and lockstep is not False
+        """Whether ``gate`` holds each frame's successor (switchable; by default when a gate is given)."""
+        self._on_pass_start = on_pass_start
         self.rate = rate
         self.loop = loop
-        self.paused = False
+        self.paused = paused
         self.finished = threading.Event()
         self.error: VisualOdomError | None = None
         """Why the last pass ended early (a bag that cannot be read on, say); ``finished`` is set."""
@@ -73,11 +79,17 @@ class Playback:
     def set_loop(self, loop: bool) -> None:
         self._change(loop=loop)
 
-    def restart(self, source: FrameSource | None = None) -> None:
-        """Start over from the beginning, of ``source`` if one is given."""
+    def set_lockstep(self, on: bool) -> None:
+        self._change(lockstep=on and self._gate is not None)
+
+    def restart(self, source: FrameSource | None = None, *, paused: bool | None = None) -> None:
+        """Start over from the beginning, of ``source`` if one is given; ``paused``: the new
+        pass holds its first item until ``resume``."""
         with self._wake:
             if source is not None:
                 self.source = source
+            if paused is not None:
+                self.paused = paused
             self._generation += 1
             self.finished.clear()
             self._wake.notify_all()
@@ -135,8 +147,8 @@ class Playback:
         truth recorded beside a frame goes out with it."""
         pace = _Pace()
         previous: Frame | None = None
-        for item in source.items():
-            if item.frame is not None and previous is not None and self._gate is not None:
+        for item in self._announced(source.items(), source):
+            if item.frame is not None and previous is not None and self._gate is not None and self.lockstep:
                 self._gate(previous)
             if not self._wait_until_due(item, generation, pace):
                 return False
@@ -144,13 +156,26 @@ class Playback:
             if item.frame is not None:
                 self._count_frame()
                 previous = item.frame
-        if previous is not None and self._gate is not None:
+        if previous is not None and self._gate is not None and self.lockstep:
             self._gate(previous)
         return True
 
+    def _announced(self, items: Iterator[SourceItem], source: FrameSource) -> Iterator[SourceItem]:
+        """``items``, read ahead to the pass's first frame, which ``on_pass_start`` sees before any
+        item goes out (so the runtime can announce the camera before anyone sees a frame)."""
+        ahead: list[SourceItem] = []
+        for item in items:
+            ahead.append(item)
+            if item.frame is not None:
+                if self._on_pass_start is not None:
+                    self._on_pass_start(source, item.frame)
+                break
+        yield from ahead
+        yield from items
+
     def _wait_until_due(self, item: SourceItem, generation: int, pace: _Pace) -> bool:
         """Block while paused or until the item's time has come; False if interrupted."""
-        paced = item.offset_s is not None and self._gate is None
+        paced = item.offset_s is not None and not self.lockstep
         with self._wake:
             while True:
                 if self._generation != generation:

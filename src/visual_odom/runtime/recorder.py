@@ -36,13 +36,36 @@ class Recorder:
         self.estimates: dict[int, StampedPose] = {}
         self.ground_truth: dict[int, StampedPose] = {}
         self._started = time.monotonic()
+        self._pass_stamps: list[int] = []
+        """Stamps of the frames of the current pass, in the order they went out."""
+        self._newest_answered = -1
+        """Index in ``_pass_stamps`` of the newest frame that has an estimate."""
+        self._pass_index: dict[int, int] = {}
+        self.last_estimate_at: float | None = None
+        self.unanswered_since: float | None = None
+        """``time.monotonic()`` of the first frame sent after the last estimate (None: all answered)."""
 
-    def add_frame(self, stamp_ns: int) -> None:
+    def add_frame(self, stamp_ns: int, number: int | None = None) -> None:
+        """A frame went out; ``number`` 0 starts a new pass (a rewind, a loop)."""
         with self._lock:
+            now = time.monotonic()
             self.frames_published += 1
             self.last_frame_stamp = stamp_ns
-            self.published_at[stamp_ns] = time.monotonic()
+            self.published_at[stamp_ns] = now
             self.estimated_at.pop(stamp_ns, None)  # a looped source sends the stamp again
+            if number == 0:
+                self._pass_stamps, self._pass_index, self._newest_answered = [], {}, -1
+            self._pass_index[stamp_ns] = len(self._pass_stamps)
+            self._pass_stamps.append(stamp_ns)
+            if self.unanswered_since is None:
+                self.unanswered_since = now
+
+    def frames_skipped(self) -> tuple[int, int]:
+        """(frames of this pass the student never answered though it answered a later one,
+        frames of this pass sent so far)."""
+        with self._lock:
+            answered = self._pass_stamps[: self._newest_answered + 1]
+            return sum(1 for stamp in answered if stamp not in self.estimated_at), len(self._pass_stamps)
 
     def add_ground_truth(self, position: StampedPose) -> None:
         with self._lock:
@@ -54,8 +77,13 @@ class Recorder:
 
     def add_estimate(self, position: StampedPose) -> None:
         with self._lock:
+            now = time.monotonic()
             self.estimates[position.stamp_ns] = position
-            self.estimated_at.setdefault(position.stamp_ns, time.monotonic())
+            self.estimated_at.setdefault(position.stamp_ns, now)
+            self.last_estimate_at, self.unanswered_since = now, None
+            index = self._pass_index.get(position.stamp_ns)
+            if index is not None and index > self._newest_answered:
+                self._newest_answered = index
 
     def reset(self) -> None:
         """Forget everything: the source started over."""
@@ -108,9 +136,12 @@ class Recorder:
     def summary(self) -> dict[str, object]:
         with self._lock:
             estimated = sum(1 for stamp in self.estimates if stamp in self.published_at)
+            answered = self._pass_stamps[: self._newest_answered + 1]
+            skipped = sum(1 for stamp in answered if stamp not in self.estimated_at)
             return {
                 "frames_published": self.frames_published,
                 "frames_with_estimate": estimated,
+                "frames_skipped": skipped,
                 "frames_with_ground_truth": len(self.ground_truth),
                 "lockstep_timeouts": self.lockstep_timeouts,
                 "duration_s": round(time.monotonic() - self._started, 3),

@@ -18,18 +18,22 @@ from typing import Literal
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.topic_endpoint_info import TopicEndpointInfo
 from sensor_msgs.msg import CameraInfo
+from std_msgs.msg import Int64MultiArray
 
 from ..bus import topics
 from ..bus.dds import configure_middleware
 from ..bus.images import encode_image
 from ..bus.messages import point_to_stamped, pose_to_stamped
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
+from ..errors import StudentCodeError
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
-from .controls import SourceStatus, StudentStatus
+from .controls import STALL_S, SourceStatus, StudentStatus, describe_student
 from .playback import Playback
 from .recorder import Recorder
+from .reload import FileWatcher
 from .student import StudentProcess
 
 log = logging.getLogger("visual_odom")
@@ -38,9 +42,13 @@ LOCKSTEP_TIMEOUT_S = 10.0
 SUBSCRIBER_WAIT_S = 30.0
 DISCOVERY_SETTLE_S = 1.0
 IN_FLIGHT_S = 1.0
+PASS_START_WAIT_S = 10.0
+"""Longest wait for a pass's first frame (a bag or video gives it in milliseconds)."""
 
 
-def resolve_intrinsics(source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None) -> CameraIntrinsics:
+def resolve_intrinsics(
+    source: FrameSource, calib: CameraIntrinsics | None, first: Frame | None
+) -> CameraIntrinsics:
     """The bag's camera_info, else ``--calib``, else the exercise's KITTI matrix for bags and
     live topics, else (video) an estimate from the frame size."""
     if source.intrinsics is not None:
@@ -62,7 +70,20 @@ def camera_info_message(intrinsics: CameraIntrinsics) -> CameraInfo:
     msg.d = [0.0] * 5
     msg.k = [float(v) for v in intrinsics.matrix.reshape(-1)]
     msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    msg.p = [intrinsics.fx, 0.0, intrinsics.cx, 0.0, 0.0, intrinsics.fy, intrinsics.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    msg.p = [
+        intrinsics.fx,
+        0.0,
+        intrinsics.cx,
+        0.0,
+        0.0,
+        intrinsics.fy,
+        intrinsics.cy,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+    ]
     return msg
 
 
@@ -86,7 +107,13 @@ class Runtime:
         student_path: Path | None = None,
         student_args: tuple[str, ...] = (),
         lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S,
+        wait_for_listener: bool = True,
+        hold_timeout_s: float | None = SUBSCRIBER_WAIT_S,
+        reload: bool = False,
     ) -> None:
+        """``wait_for_listener``: hold frame 0 until a node (the student's, or any with no
+        student) subscribes to the input, or ``resume`` (Play); ``hold_timeout_s``: then play
+        anyway (None: wait for Play). ``reload``: a saved change to the student's file is a new run."""
         configure_middleware()
         self.context = Context()
         rclpy.init(context=self.context)
@@ -102,58 +129,154 @@ class Runtime:
         self._passthrough: dict[str, object] = {}
         self._estimate_arrived = threading.Condition()
         self._intrinsics: CameraIntrinsics | None = None
+        self._wait_for_listener = wait_for_listener
+        self._hold_timeout_s = hold_timeout_s
+        self._run = 0
+        self._run_lock = threading.RLock()
+        """One run change at a time (Run button, a source switch, a reload, lockstep)."""
+        self._hold_lock = threading.Lock()
+        self._hold_token = 0
+        self._waiting_for: str | None = None
+        self._pass_started = threading.Event()
+        """Set when the walk has read a new pass's first frame and announced its camera."""
+        self._run_started_at = time.monotonic()
         self._image_pub = topics.IMAGE_RAW.publisher(self.node)
+        self._frame_number_pub = topics.FRAME_NUMBER.publisher(self.node)
         self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node)
         topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
         topics.ESTIMATED_POSE.subscription(self.node, self._on_estimated_pose)
-        topics.PROCESSING_TIME.subscription(self.node, lambda msg: self.recorder.add_processing_time(msg.data))
+        topics.PROCESSING_TIME.subscription(
+            self.node, lambda msg: self.recorder.add_processing_time(msg.data)
+        )
         if source is None:
             source = open_source(live=True, node=self.node)
         self._add_source(source)
-        self.playback = Playback(source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None)
+        self._holds = source.kind != "live"  # live frames come when others send them: nothing to hold
+        self.playback = Playback(
+            source,
+            self._emit,
+            rate=rate,
+            loop=loop,
+            gate=self._wait_for_estimate,
+            lockstep=lockstep,
+            paused=self._holds,
+            on_pass_start=self._pass_start,
+        )
         self.student = (
-            StudentProcess(student_path, self._console_line, self._student_exited, student_args) if student_path else None
+            StudentProcess(student_path, self._console_line, self._student_exited, student_args)
+            if student_path
+            else None
+        )
+        self._watcher = (
+            FileWatcher(student_path, self._student_file_changed) if student_path and reload else None
         )
         self._spin_thread = threading.Thread(target=self.executor.spin, name="runtime-executor", daemon=True)
 
     # --- life cycle
     def start(self) -> None:
+        """Serve the bus; announce the camera, start the student, play once someone listens.
+        ``StudentCodeError`` if the student's file cannot start."""
         self._spin_thread.start()
+        self.playback.start()
+        self._await_pass_start()
+        known = self._input_readers()
         if self.student is not None:
             self.student.start()
-            self._wait_for_frame_subscriber()
-        self.playback.start()
+        self._hold_for_listener(known)
+        if self._watcher is not None:
+            self._watcher.start()
 
-    def _wait_for_frame_subscriber(self) -> None:
-        """Hold the first frame until the student's process listens (or gave up), so none is lost."""
-        deadline = time.monotonic() + SUBSCRIBER_WAIT_S
-        while not self._student_listens() and self._student_may_answer():
-            if time.monotonic() > deadline:
-                log.warning("student code subscribes to none of the input topics; playing anyway")
-                return
-            time.sleep(0.02)  # rclpy offers no event for a new subscriber
-        # Our writers have matched the student's readers; give the readers the same moment to
-        # match our writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
-        time.sleep(DISCOVERY_SETTLE_S)
+    def _await_pass_start(self) -> None:
+        """Until the walk has read the new pass's first frame and announced its camera (so a
+        student started now reads the new camera, not the latched one of the last source)."""
+        if self._holds and not self._pass_started.wait(timeout=PASS_START_WAIT_S):
+            log.warning("%s gave no first frame within %.0f s", self.playback.source.name, PASS_START_WAIT_S)
 
-    def _student_listens(self) -> bool:
-        """Some other node (not ours: the viewer shares it) subscribes to an input topic, and
-        our publisher has matched every subscriber the graph shows there."""
+    # --- holding frame 0 until someone listens
+    def _input_readers(self) -> set[tuple[int, ...]]:
+        """GIDs of the readers on our input topics that are not our own node's (the viewer's)."""
+        gids: set[tuple[int, ...]] = set()
+        for name in (topics.IMAGE_RAW.name, *self._passthrough):
+            gids.update(tuple(r.endpoint_gid) for r in self._foreign_readers(name))
+        return gids
+
+    def _foreign_readers(self, name: str) -> list[TopicEndpointInfo]:
+        ours = (self.node.get_name(), self.node.get_namespace())
+        return [
+            r
+            for r in self.node.get_subscriptions_info_by_topic(name)
+            if (r.node_name, r.node_namespace) != ours
+        ]
+
+    def _listens(self, known: set[tuple[int, ...]]) -> bool:
+        """A reader we did not know of (a new student's; with no student of ours, any) subscribes
+        to an input topic, and our publisher has matched every reader the graph shows there."""
         publishers = {topics.IMAGE_RAW.name: self._image_pub, **self._passthrough}
         for name, publisher in publishers.items():
+            new = [r for r in self._foreign_readers(name) if tuple(r.endpoint_gid) not in known]
             readers = self.node.get_subscriptions_info_by_topic(name)
-            foreign = [r for r in readers if (r.node_name, r.node_namespace) != (self.node.get_name(), self.node.get_namespace())]
-            if foreign and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
+            if new and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
                 return True
         return False
 
+    def _listener_words(self) -> str:
+        topic = topics.IMAGE_RAW.name
+        if self.student is not None:
+            return f"{self.student.path.name} to subscribe to {topic}"
+        return f"a node to subscribe to {topic} (start yours now)"
+
+    def _hold_for_listener(self, known: set[tuple[int, ...]]) -> None:
+        """Keep the source paused at frame 0 until someone listens, then play (Play cuts it short)."""
+        if not self._holds:
+            return
+        if not self._wait_for_listener:
+            self._end_hold(None)
+            return
+        with self._hold_lock:
+            self._hold_token += 1
+            token = self._hold_token
+            self._waiting_for = self._listener_words()
+        self.playback.pause()
+        threading.Thread(target=self._hold, args=(token, known), name="hold-frame-0", daemon=True).start()
+
+    def _hold(self, token: int, known: set[tuple[int, ...]]) -> None:
+        if self.student is None and self._listens(set()):
+            self._end_hold(token)  # nodes already listen: no discovery to wait for
+            return
+        deadline = None if self._hold_timeout_s is None else time.monotonic() + self._hold_timeout_s
+        while not self._listens(known):
+            if self._hold_token != token:
+                return
+            if deadline is not None and (time.monotonic() > deadline or not self._student_may_answer()):
+                log.warning("nobody subscribes to the input topics; playing anyway")
+                self._end_hold(token)
+                return
+            time.sleep(0.02)  # rclpy offers no event for a new subscriber
+        # Our writers have matched the new readers; give the readers the same moment to match our
+        # writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
+        time.sleep(DISCOVERY_SETTLE_S)
+        self._end_hold(token)
+
+    def _end_hold(self, token: int | None) -> None:
+        """Play, unless a later hold (or a Pause) replaced hold ``token`` (None: any hold)."""
+        with self._hold_lock:
+            if token is not None and token != self._hold_token:
+                return
+            self._hold_token += 1
+            self._waiting_for = None
+        self.playback.resume()
+
     def close(self) -> None:
+        if self._watcher is not None:
+            self._watcher.stop()
         self.playback.stop(join=False)
         for source in self._sources.values():  # unblocks a live source waiting for frames
             source.close()
         self.playback.stop()
+        with self._hold_lock:
+            self._hold_token += 1
         if self.student is not None:
-            self.student.stop()
+            self.student.close()
         self.executor.shutdown(timeout_sec=2)
         if self._spin_thread.is_alive():
             self._spin_thread.join(timeout=2)  # it checks the context once more on its way out
@@ -176,13 +299,19 @@ class Runtime:
         if item.ground_truth is not None:
             self.recorder.add_ground_truth(item.ground_truth)
         if item.frame is not None and self._bridge:
-            if item.frame.number == 0:
-                self._publish_intrinsics(item.frame)
-            self.recorder.add_frame(item.frame.stamp_ns)
-            self._image_pub.publish(encode_image(item.frame.image, item.frame.stamp_ns, topics.CAMERA_FRAME_ID))
+            frame = item.frame
+            self.recorder.add_frame(frame.stamp_ns, frame.number)
+            self._frame_number_pub.publish(Int64MultiArray(data=[frame.stamp_ns, frame.number]))
+            self._image_pub.publish(encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID))
 
-    def _publish_intrinsics(self, first: Frame) -> None:
-        intrinsics = resolve_intrinsics(self.playback.source, self._calib, first)
+    def _pass_start(self, source: FrameSource, first: Frame) -> None:
+        """The walk read a pass's first frame (playback thread): announce the camera first."""
+        if self._bridge:
+            self._publish_intrinsics(source, first)
+        self._pass_started.set()
+
+    def _publish_intrinsics(self, source: FrameSource, first: Frame) -> None:
+        intrinsics = resolve_intrinsics(source, self._calib, first)
         if intrinsics.width == 0:
             intrinsics = intrinsics._replace(width=first.image.shape[1], height=first.image.shape[0])
         if intrinsics != self._intrinsics:
@@ -203,7 +332,11 @@ class Runtime:
         """Lockstep: hold the next frame until the student estimated this one (or timeout)."""
         if self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s) == "timeout":
             self.recorder.lockstep_timeouts += 1
-            log.warning("lockstep: no estimate for frame %d within %.0f s; going on", frame.number, self._lockstep_timeout_s)
+            log.warning(
+                "lockstep: no estimate for frame %d within %.0f s; going on",
+                frame.number,
+                self._lockstep_timeout_s,
+            )
 
     def wait_for_estimate_of_last_frame(self, timeout_s: float) -> None:
         if self.recorder.last_frame_stamp is not None:
@@ -240,20 +373,32 @@ class Runtime:
         for listener in list(self._console_listeners):
             listener(line)
 
-    def _student_exited(self, code: int) -> None:
-        with self._estimate_arrived:
-            self._estimate_arrived.notify_all()
-        if code == 0:
-            message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
-        else:
-            message = f"student code {self.student.path.name} crashed (exit code {code}); the runtime keeps serving"  # type: ignore[union-attr]
-        log.log(logging.WARNING if code else logging.INFO, message)
+    def _say(self, message: str, level: int = logging.INFO) -> None:
+        """A runtime message, in the terminal (log) and in the page's console, in the same words."""
+        log.log(level, message)
         for listener in list(self._console_listeners):
             listener(f"[visual-odom] {message}")
+
+    def _student_exited(self, status: StudentStatus) -> None:
+        with self._estimate_arrived:
+            self._estimate_arrived.notify_all()
+        name = Path(status.path or "").name
+        words = describe_student(status)
+        if status.state == "crashed":
+            self._say(f"student code {name} {words}; the runtime keeps serving", logging.WARNING)
+        else:
+            self._say(f"student code {name} {words}")
+
+    def _student_file_changed(self) -> None:
+        """Reload on save (watcher thread): a new run of the file as saved."""
+        assert self.student is not None
+        self._say(f"{self.student.path.name} changed: a new run from frame 0")
+        self.run_from_start()
 
     # --- RuntimeControls
     def source_status(self) -> SourceStatus:
         source = self.playback.source
+        skipped, _ = self.recorder.frames_skipped()
         return SourceStatus(
             name=source.name,
             kind=source.kind,
@@ -265,19 +410,73 @@ class Runtime:
             loop=self.playback.loop,
             finished=self.playback.finished.is_set(),
             has_ground_truth=source.has_ground_truth,
+            run=self._run,
+            waiting_for=self._waiting_for,
+            lockstep=self.playback.lockstep,
+            frames_skipped=skipped,
         )
 
     def student_status(self) -> StudentStatus:
-        return self.student.status() if self.student else StudentStatus("none", None, None)
+        if self.student is None:
+            return StudentStatus("none", None, None)
+        status = self.student.status()
+        unanswered = self.recorder.unanswered_since
+        if status.state == "running" and unanswered is not None:
+            now = time.monotonic()
+            if now - unanswered >= STALL_S:
+                since = self.recorder.last_estimate_at or self._run_started_at
+                status = status._replace(no_estimate_s=now - max(since, self._run_started_at))
+        return status
 
     def pause(self) -> None:
+        with self._hold_lock:  # a Pause ends the wait for a listener: it stays paused
+            self._hold_token += 1
+            self._waiting_for = None
         self.playback.pause()
 
     def resume(self) -> None:
-        self.playback.resume()
+        self._end_hold(None)
 
     def restart_source(self) -> None:
+        """Rewind alone: the student keeps running, with its state."""
         self._start_over()
+        if self.student is not None and self.student.running:
+            self._say(
+                "source rewound to frame 0; your code keeps running with its state, so its estimate "
+                "continues from where it was (Run from the start for a fresh run)"
+            )
+
+    def run_from_start(self, source: FrameSource | None = None) -> None:
+        """A new run: stop the student, rewind (to ``source``, if given), forget what was recorded,
+        announce the camera, start the student as its file is now, play once it listens."""
+        with self._run_lock:
+            if self.student is not None:
+                self.student.stop()
+            self._run += 1
+            self._run_started_at = time.monotonic()
+            self._pass_started.clear()
+            with self._hold_lock:
+                self._hold_token += 1  # a hold of the last run ends here
+            self._start_over(source, paused=self._holds)
+            self._await_pass_start()
+            self._say(f"run {self._run}: {self._describe_input()}")
+            known = self._input_readers()
+            if self.student is not None:
+                try:
+                    self.student.start()
+                except StudentCodeError as err:
+                    self._say(f"{self.student.path.name} could not start: {err}", logging.ERROR)
+            self._hold_for_listener(known)
+
+    def _describe_input(self) -> str:
+        source = self.playback.source
+        text = f"{source.name} from frame 0"
+        k = self._intrinsics
+        if k is not None:
+            text += f", {k.width}×{k.height}, fx {k.fx:.1f} fy {k.fy:.1f} cx {k.cx:.1f} cy {k.cy:.1f}"
+        if self.student is not None:
+            text += f", {self.student.path.name} started again"
+        return text
 
     def set_playback_rate(self, rate: float) -> None:
         self.playback.set_rate(rate)
@@ -285,18 +484,27 @@ class Runtime:
     def set_loop(self, loop: bool) -> None:
         self.playback.set_loop(loop)
 
+    def set_lockstep(self, on: bool) -> None:
+        """Lockstep on or off, as a new run from frame 0 (so the run compares with ``eval``)."""
+        self.playback.set_lockstep(on)
+        words = "on: every frame waits for its estimate" if on else "off: frames come at the source rate"
+        self._say(f"lockstep {words}")
+        self.run_from_start()
+
     def available_sources(self) -> list[str]:
         return list(self._sources)
 
     def switch_source(self, name: str) -> None:
-        self._start_over(self._sources[name])
+        """Another source is a new run: the student starts again with its camera and frame size."""
+        self.run_from_start(self._sources[name])
 
-    def _start_over(self, source: FrameSource | None = None) -> None:
+    def _start_over(self, source: FrameSource | None = None, paused: bool | None = None) -> None:
         """Play from the start (of ``source``, if given), with nothing recorded and the
         intrinsics sent again."""
         self.recorder.reset()
-        self._intrinsics = None
-        self.playback.restart(source)
+        if source is not None:
+            self._intrinsics = None
+        self.playback.restart(source, paused=paused)
 
     def use_video(self, path: Path) -> None:
         source = open_source(video=path)
@@ -304,12 +512,25 @@ class Runtime:
         self.switch_source(source.name)
 
     def restart_student(self) -> None:
-        if self.student is not None:
-            self.student.restart()
+        """The student alone starts again, at the source's current frame."""
+        if self.student is None:
+            return
+        self.student.stop()
+        self._run_started_at = time.monotonic()
+        try:
+            self.student.start()
+        except StudentCodeError as err:
+            self._say(f"{self.student.path.name} could not start: {err}", logging.ERROR)
+            raise
+        self._say(
+            f"{self.student.path.name} started again at frame {self.playback.frames_emitted} of the pass: "
+            "its estimate starts there (Run from the start compares the whole trajectory)"
+        )
 
     def stop_student(self) -> None:
-        if self.student is not None:
+        if self.student is not None and self.student.running:
             self.student.stop()
+            self._say(f"student code {self.student.path.name} stopped by you")
 
     def add_console_listener(self, listener: Callable[[str], None]) -> None:
         self._console_listeners.append(listener)

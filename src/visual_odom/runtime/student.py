@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -13,7 +15,7 @@ from pathlib import Path
 
 from ..errors import StudentCodeError
 from .controls import StudentState, StudentStatus
-from .student_main import RUNTIME_PID_ENV
+from .student_main import EXIT_REPORT_ENV, RUNTIME_PID_ENV
 
 _STOP_GRACE_S = 5.0
 
@@ -39,7 +41,7 @@ class StudentProcess:
         self,
         path: Path,
         on_line: Callable[[str], None],
-        on_exit: Callable[[int], None] | None = None,
+        on_exit: Callable[[StudentStatus], None] | None = None,
         args: tuple[str, ...] = (),
     ) -> None:
         self.path = path
@@ -51,13 +53,29 @@ class StudentProcess:
         self._lock = threading.Lock()
         self._stopped_by_us: set[int] = set()
         """PIDs of the runs we stopped: their exit is no crash."""
+        self._start_error: str | None = None
+        """Why the last start failed (the file is missing or does not compile); None after a start."""
+        self._reports = Path(tempfile.mkdtemp(prefix="visual-odom-student-"))
+        """Private folder where each run's crash summary lands (``student_main`` writes it)."""
+        self._runs = 0
+        self._report: Path | None = None
         self.exited_at: float | None = None
         """``time.monotonic()`` of the last exit, while what it published may still be in flight."""
 
     def start(self) -> None:
+        """Start a run of the file as it is on disk now; ``StudentCodeError`` (and the state
+        "could not start") when it is missing or does not compile."""
         with self._lock:
-            check_student_file(self.path)
+            try:
+                check_student_file(self.path)
+            except StudentCodeError as err:
+                self._start_error = str(err)
+                self._process = None
+                raise
+            self._start_error = None
             self.exited_at = None
+            self._runs += 1
+            report = self._report = self._reports / f"run{self._runs}.txt"
             self._process = subprocess.Popen(
                 [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path), *self.args],
                 cwd=self.path.parent,
@@ -68,20 +86,22 @@ class StudentProcess:
                 errors="replace",  # a stray non-UTF-8 byte must not stop the console
                 bufsize=1,
                 start_new_session=True,  # its own process group: stopped as a whole, no orphans
-                env={**os.environ, RUNTIME_PID_ENV: str(os.getpid())},
+                env={**os.environ, RUNTIME_PID_ENV: str(os.getpid()), EXIT_REPORT_ENV: str(report)},
             )
-            threading.Thread(target=self._pump, args=(self._process,), name="student-output", daemon=True).start()
+            threading.Thread(
+                target=self._pump, args=(self._process,), name="student-output", daemon=True
+            ).start()
 
     def _pump(self, process: subprocess.Popen[str]) -> None:
         assert process.stdout is not None
         for line in process.stdout:
             self._on_line(line.rstrip("\n"))
-        code = process.wait()
+        process.wait()
         if process is not self._process:  # an earlier run, replaced by a restart
             return
         self.exited_at = time.monotonic()
         if self._on_exit is not None and process.pid not in self._stopped_by_us:
-            self._on_exit(code)
+            self._on_exit(self.status())
 
     def stop(self) -> None:
         with self._lock:
@@ -100,19 +120,37 @@ class StudentProcess:
         self.stop()
         self.start()
 
+    def close(self) -> None:
+        """Stop the run and remove the private folder."""
+        self.stop()
+        shutil.rmtree(self._reports, ignore_errors=True)
+
     @property
     def running(self) -> bool:
         return self._process is not None and self._process.poll() is None
 
     def status(self) -> StudentStatus:
-        process = self._process
+        process, path = self._process, str(self.path)
         if process is None:
-            return StudentStatus("none", None, str(self.path))
+            if self._start_error is not None:
+                return StudentStatus("could not start", None, path, self._start_error)
+            return StudentStatus("none", None, path)
         code = process.poll()
         if code is None:
-            return StudentStatus("running", None, str(self.path))
-        state: StudentState = "exited" if code == 0 or process.pid in self._stopped_by_us else "crashed"
-        return StudentStatus(state, code, str(self.path))
+            return StudentStatus("running", None, path)
+        if process.pid in self._stopped_by_us:
+            return StudentStatus("stopped", code, path)
+        if code == 0:
+            return StudentStatus("finished", 0, path)
+        state: StudentState = "crashed"
+        return StudentStatus(state, code, path, self._crash_summary())
+
+    def _crash_summary(self) -> str | None:
+        """The one line ``student_main`` left about the crash; None (a signal, an ``exit(3)``)."""
+        try:
+            return (self._report.read_text().strip() or None) if self._report is not None else None
+        except OSError:
+            return None
 
 
 def _signal_group(process: subprocess.Popen[str], signum: int) -> None:

@@ -9,11 +9,14 @@ import signal
 import sys
 import traceback
 from pathlib import Path
+from types import TracebackType
 
 from ..bus.dds import exit_process
 
 RUNTIME_PID_ENV = "VISUAL_ODOM_RUNTIME_PID"
 """The runtime's PID, which the student's process must not outlive."""
+EXIT_REPORT_ENV = "VISUAL_ODOM_EXIT_REPORT"
+"""A file where a crash leaves its one-line summary (``ZeroDivisionError: bug (my.py:14)``)."""
 
 
 def end_with_runtime() -> None:
@@ -25,6 +28,25 @@ def end_with_runtime() -> None:
     runtime_pid = os.environ.get(RUNTIME_PID_ENV)
     if runtime_pid is not None and os.getppid() != int(runtime_pid):
         os.kill(os.getpid(), signal.SIGTERM)
+
+
+def crash_summary(err: BaseException, tb: TracebackType | None, folder: Path) -> str:
+    """The exception's last line and where it happened: the innermost frame in a file of the
+    student's folder (their file or a module beside it), or the file and line of a SyntaxError."""
+    last = traceback.format_exception_only(type(err), err)[-1].strip()
+    if isinstance(err, SyntaxError) and err.filename:
+        return f"{last} ({Path(err.filename).name}:{err.lineno})"
+    where = None
+    for frame, line in traceback.walk_tb(tb):
+        if Path(frame.f_code.co_filename).resolve().is_relative_to(folder):
+            where = f"{Path(frame.f_code.co_filename).name}:{line}"
+    return f"{last} ({where})" if where else last
+
+
+def _report(summary: str) -> None:
+    path = os.environ.get(EXIT_REPORT_ENV)
+    if path:
+        Path(path).write_text(summary + "\n")
 
 
 def main() -> int:
@@ -45,6 +67,7 @@ def main() -> int:
             tb = tb.tb_next
         traceback.print_exception(type(err), err, tb or err.__traceback__, file=sys.stdout)
         sys.stdout.flush()
+        _report(crash_summary(err, tb or err.__traceback__, path.resolve().parent))
         return 1
     return 0
 

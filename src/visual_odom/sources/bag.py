@@ -41,23 +41,53 @@ class BagSource:
             return intrinsics_from_camera_info(self.reader.deserialize(raw, info.type_name))
         return None
 
+    def _truth_items(self) -> list[SourceItem]:
+        """Every ground-truth message of the bag (from the start), in stamp order (a few hundred
+        bytes each: a 4,500-frame sequence is under a megabyte)."""
+        if not self.has_ground_truth:
+            return []
+        name = topics.GT_POSE.name
+        truths = [
+            SourceItem(
+                None,
+                ground_truth=pose_to_stamped(self.reader.deserialize(raw, topics.GT_POSE.type_name)),
+                passthrough=(name, raw),
+            )
+            for _, log_ns, raw in self.reader.messages([name], start_ns=self.start_ns)
+        ]
+        return sorted(truths, key=lambda item: item.ground_truth.stamp_ns)  # type: ignore[union-attr]
+
     def items(self) -> Iterator[SourceItem]:
+        """The bag in recorded order, except ground truth: the pose of frame k goes out right
+        after frame k−1 (at its time), so it is there before frame k, whatever order the
+        recorder kept and however a subscriber's executor orders two topics that arrive together."""
         index = 0
         images = ImageFrames(topics.KITTI_IMAGE.name)
+        truths = self._truth_items()
+        next_truth = 0
         for topic, log_ns, raw in self.reader.messages(start_ns=self.start_ns):
             offset_s = (log_ns - self.start_ns) / 1e9
+            if topic.name == topics.GT_POSE.name:
+                continue  # sent beside the frames, below
             item = SourceItem(offset_s, passthrough=(topic.name, raw))
             if topic.name == topics.KITTI_IMAGE.name:
                 if index == self.max_frames:
                     return
                 frame = images.frame(self.reader.deserialize(raw, topic.msgtype), index)
-                if frame is not None:
-                    item = item._replace(frame=frame)
-                    index += 1
-            elif topic.name == topics.GT_POSE.name:
-                item = item._replace(
-                    ground_truth=pose_to_stamped(self.reader.deserialize(raw, topic.msgtype))
-                )
+                if frame is None:
+                    yield item
+                    continue
+                # truth up to this frame's stamp not sent yet (frame 0's, or extra poses)
+                while next_truth < len(truths) and truths[next_truth].ground_truth.stamp_ns <= frame.stamp_ns:  # type: ignore[union-attr]
+                    yield truths[next_truth]._replace(offset_s=offset_s)
+                    next_truth += 1
+                yield item._replace(frame=frame)
+                index += 1
+                # the next frame's truth: the first pose stamped after this frame
+                if next_truth < len(truths) and (self.frame_count is None or index < self.frame_count):
+                    yield truths[next_truth]._replace(offset_s=offset_s)
+                    next_truth += 1
+                continue
             yield item
 
     def close(self) -> None:

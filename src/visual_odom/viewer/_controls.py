@@ -105,6 +105,7 @@ class Controls:
         on_source_changed: Callable[[], None],
         on_student_restarted: Callable[[], None],
         on_reset: Callable[[], None],
+        on_clear_past_runs: Callable[[], None],
         on_align: Callable[[bool], None],
         on_follow: Callable[[bool], None],
         downloads: Callable[[str], str],
@@ -120,7 +121,20 @@ class Controls:
         status = controls.source_status()
 
         with gui.add_folder("Source"):
-            self._playback = gui.add_button_group("Playback", ("Play", "Pause", "Restart"))
+            self._run_button = gui.add_button(
+                "Run from start",
+                icon=viser.Icon.PLAYER_TRACK_NEXT,
+                color="green",
+                hint="Stop your code, rewind to frame 0, clear the trajectories, start your code again "
+                "(saving your file does the same)",
+            )
+            self._playback = gui.add_button_group("Playback", ("Play", "Pause"))
+            self._lockstep = gui.add_checkbox(
+                "Lockstep",
+                status.lockstep if status else False,
+                hint="Hand over every frame and wait for its estimate (as eval does): no frame skipped. "
+                "Changing it starts a new run.",
+            )
             self._rate = gui.add_slider(
                 "Rate",
                 min=0.25,
@@ -139,8 +153,17 @@ class Controls:
             )
             self._source_message = gui.add_markdown("")
         with gui.add_folder("Student code"):
-            self._restart_student = gui.add_button("Restart student", icon=viser.Icon.REFRESH)
             self._stop_student = gui.add_button("Stop student", icon=viser.Icon.PLAYER_STOP, color="red")
+            self._restart_student = gui.add_button(
+                "Restart student only",
+                icon=viser.Icon.REFRESH,
+                hint="Your code starts again at the current frame, not frame 0: its estimate starts there",
+            )
+            self._rewind = gui.add_button(
+                "Rewind source only",
+                icon=viser.Icon.PLAYER_SKIP_BACK,
+                hint="Frame 0 again while your code keeps running with its state: its estimate continues",
+            )
             self._student_message = gui.add_markdown("")
         with gui.add_folder("View"):
             self._align = gui.add_checkbox(
@@ -150,12 +173,21 @@ class Controls:
                 "Follow camera", True, hint="Keep the view centred on the current pose"
             )
             self._reset = gui.add_button("Reset trajectories", icon=viser.Icon.TRASH)
+            self._clear_past = gui.add_button(
+                "Clear previous runs",
+                icon=viser.Icon.ERASER,
+                hint="Remove the faded estimates of earlier runs",
+            )
             self._download = gui.add_button_group(
                 "Download (TUM)", tuple(DOWNLOADS), hint="stamp x y z qx qy qz qw, in the ground-truth frame"
             )
 
         self._refresh_sources(status)
 
+        self._run_button.on_click(self._run_clicked)
+        self._lockstep.on_update(self._lockstep_changed)
+        self._rewind.on_click(self._rewind_clicked)
+        self._clear_past.on_click(lambda _: on_clear_past_runs())
         self._playback.on_click(self._playback_clicked)
         self._rate.on_update(self._rate_changed)
         self._loop.on_update(self._loop_changed)
@@ -175,6 +207,8 @@ class Controls:
     # --- periodic refresh from the runtime's state
     def refresh(self, source: SourceStatus | None, student: StudentStatus | None) -> None:
         self._refresh_sources(source)
+        if source is not None and self._lockstep.value != source.lockstep:
+            self._lockstep.value = source.lockstep  # type: ignore[misc]
         running = student is not None and student.state == "running"
         has_student = student is not None and student.state != "none"
         if self._restart_student.disabled != (not has_student):
@@ -195,13 +229,33 @@ class Controls:
     # --- handlers (viser thread pool; event.client is None for our own assignments)
     def _playback_clicked(self, event: viser.GuiEvent[Any]) -> None:
         choice = event.target.value
-        action = {
-            "Play": self._controls.resume,
-            "Pause": self._controls.pause,
-            "Restart": self._controls.restart_source,
-        }.get(choice)
+        action = {"Play": self._controls.resume, "Pause": self._controls.pause}.get(choice)
         if action is not None:
             self._run(action, self._source_message, f"{choice} failed")
+
+    def _run_clicked(self, _: viser.GuiEvent[Any]) -> None:
+        if self._run(self._controls.run_from_start, self._source_message, "Run failed"):
+            self._source_message.content = "New run from frame 0."
+
+    def _rewind_clicked(self, _: viser.GuiEvent[Any]) -> None:
+        if self._run(self._controls.restart_source, self._student_message, "Rewind failed"):
+            self._student_message.content = (
+                "Source rewound to frame 0; your code kept its state, so its estimate continues. "
+                "**Run from start** for a fresh run."
+            )
+
+    def _lockstep_changed(self, event: viser.GuiEvent[Any]) -> None:
+        if event.client is None:
+            return
+        on = bool(event.target.value)
+        if self._run(
+            lambda: self._controls.set_lockstep(on), self._source_message, "Setting lockstep failed"
+        ):
+            self._source_message.content = (
+                "Lockstep on: every frame waits for its estimate; a new run from frame 0."
+                if on
+                else "Lockstep off: frames come at the source's rate; a new run from frame 0."
+            )
 
     def _rate_changed(self, event: viser.GuiEvent[Any]) -> None:
         if event.client is not None:
@@ -257,7 +311,10 @@ class Controls:
 
     def _restart_clicked(self, _: viser.GuiEvent[Any]) -> None:
         if self._run(self._controls.restart_student, self._student_message, "Restart failed"):
-            self._student_message.content = ""
+            self._student_message.content = (
+                "Your code started again at the current frame: its estimate starts there. "
+                "**Run from start** compares the whole trajectory."
+            )
             self._on_student_restarted()
 
     def _stop_clicked(self, _: viser.GuiEvent[Any]) -> None:

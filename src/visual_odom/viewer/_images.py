@@ -47,6 +47,25 @@ def placeholder(text: str, width: int = DISPLAY_WIDTH, height: int = 194) -> np.
     return image
 
 
+def stale_image(rgb: np.ndarray, caption: str) -> np.ndarray:
+    """``rgb`` grey and dimmed, with ``caption`` on a dark band: plainly not live any more."""
+    gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    faded = cv2.cvtColor((gray * 0.45 + 70).astype(np.uint8), cv2.COLOR_GRAY2RGB)
+    band = min(34, faded.shape[0])
+    faded[:band] = 30
+    cv2.putText(
+        faded,
+        caption[:80],
+        (10, min(23, band - 4)),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.55,
+        (255, 200, 120),
+        1,
+        cv2.LINE_AA,
+    )
+    return faded
+
+
 def display_rgb(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
     """A BGR frame scaled down to at most ``width`` pixels wide, as RGB for viser."""
     height, current = bgr.shape[:2]
@@ -65,6 +84,10 @@ class _Panel:
         self.error: str | None = None
         self.size: tuple[int, int] | None = None
         """(width, height) of the newest frame, as published."""
+        self.last_rgb: np.ndarray | None = None
+        """The image shown last (display size), to grey when it goes stale."""
+        self.note: str | None = None
+        """Why the panel shows a placeholder or a greyed image instead of a live one; None when live."""
 
 
 class ImagePanels:
@@ -102,6 +125,30 @@ class ImagePanels:
         with self._cond:
             return self._panels[name].size
 
+    def note(self, name: str) -> str | None:
+        """What the panel says instead of a live image (a placeholder's text, a stale image's
+        caption); None while it shows live images."""
+        with self._cond:
+            return self._panels[name].note
+
+    def show_placeholder(self, name: str, text: str) -> None:
+        """Show ``text`` instead of an image (a new run: nothing from it yet)."""
+        with self._cond:
+            panel = self._panels[name]
+            panel.pending, panel.last_rgb, panel.note = None, None, text
+        panel.handle.image = placeholder(text)
+
+    def grey_out(self, name: str, caption: str) -> None:
+        """Show the panel's last image greyed and captioned (its producer is gone); the text
+        alone when it never showed one. A newer image makes it live again."""
+        with self._cond:
+            panel = self._panels[name]
+            last, panel.note = panel.last_rgb, caption
+        if last is None:
+            panel.handle.image = placeholder(caption)
+            return
+        panel.handle.image = stale_image(last, caption)
+
     def stop(self) -> None:
         with self._cond:
             self._stopped = True
@@ -138,8 +185,10 @@ class ImagePanels:
                     panel.handle.image = placeholder(f"cannot show this image: {err}")
                 continue
             panel.error = None
-            panel.handle.image = display_rgb(bgr)
+            rgb = display_rgb(bgr)
+            panel.handle.image = rgb
             with self._cond:
+                panel.last_rgb, panel.note = rgb, None
                 panel.shown += 1
                 panel.stamp_ns = stamp_ns
                 panel.size = (bgr.shape[1], bgr.shape[0])

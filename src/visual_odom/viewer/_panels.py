@@ -15,14 +15,16 @@ import numpy as np
 import viser
 import viser.uplot
 
-from ..runtime.controls import SourceStatus, StudentStatus
+from ..runtime.controls import SourceStatus, StudentStatus, describe_student
 from ..trajectory.metrics import Alignment
-from ._trajectories import Pairs
+from ._trajectories import Pairs, PastRun
 
 CONSOLE_LINES = 300
 """Lines of the student's output the console keeps."""
 PLOT_POINTS = 1000
 """Most points sent per plot series; longer runs are thinned evenly."""
+SKIPPED_WARN_FRACTION = 0.03
+"""Past this share of skipped frames the page warns, prominently: the estimate is not comparable."""
 
 
 class Rates(NamedTuple):
@@ -41,12 +43,16 @@ def source_markdown(status: SourceStatus | None, rates: Rates) -> str:
         return "**Source** not available"
     if status.finished:
         state = "finished"
+    elif status.waiting_for is not None:
+        state = "waiting at frame 0"
     elif status.paused:
         state = "paused"
     else:
         state = "playing"
     total = f" of {status.frame_count}" if status.frame_count is not None else ""
     extras = [f"×{status.playback_rate:g}"]
+    if status.lockstep:
+        extras = ["lockstep"]
     if status.loop:
         extras.append("looping")
     return (
@@ -65,18 +71,82 @@ def progress_percent(status: SourceStatus | None) -> float | None:
 
 
 def student_markdown(status: StudentStatus | None) -> str:
+    """The student line in words (``describe_student``: the same words as the terminal)."""
     if status is None or status.state == "none":
         return "**Student code** none (serve mode: publish on the topics yourself)"
     where = f" · `{status.path}`" if status.path else ""
-    if status.state == "running":
-        text = "running"
-    elif status.state == "exited":
-        text = f"exited with code {status.exit_code}"
-    elif status.state == "crashed":
-        text = "crashed" + (f" (code {status.exit_code})" if status.exit_code is not None else "")
-    else:
-        text = status.state
-    return f"**Student code** {text}{where}"
+    return f"**Student code** {describe_student(status)}{where}"
+
+
+_BANNER = (
+    '<div class="visual-odom-{kind}" style="margin:0.2em 0.5em;padding:0.45em 0.6em;border-radius:4px;'
+    'font-size:0.85em;line-height:1.35;background:{background};color:{color};border-left:4px solid {edge}">'
+    "{body}</div>"
+)
+_BANNER_COLOURS = {
+    "error": ("#fde8e8", "#7a1010", "#d32f2f"),
+    "warning": ("#fff4e0", "#6b4200", "#ef8f00"),
+    "info": ("#e8f0fe", "#0d3c78", "#3b78e7"),
+}
+
+
+def banner_html(kind: str, body_html: str) -> str:
+    """A coloured box (``error``, ``warning``, ``info``) around ``body_html`` (already escaped)."""
+    background, color, edge = _BANNER_COLOURS[kind]
+    return _BANNER.format(kind=kind, background=background, color=color, edge=edge, body=body_html)
+
+
+def student_banner(status: StudentStatus | None) -> str:
+    """What needs the student's attention about their process, highlighted; "" when nothing does."""
+    if status is None or status.state in ("none", "finished"):
+        return ""
+    name = html.escape(status.path.rsplit("/", 1)[-1]) if status.path else "your code"
+    words = html.escape(describe_student(status))
+    if status.state == "crashed":
+        return banner_html(
+            "error",
+            f"<b>{name} {words}</b><br>The traceback is in the Console. Fix the file and save: it runs again",
+        )
+    if status.state == "could not start":
+        return banner_html("error", f"<b>{name} {words}</b><br>Fix the file and save: it runs again.")
+    if status.state == "running" and status.no_estimate_s is not None:
+        return banner_html(
+            "warning",
+            f"<b>{name} is {words}</b><br>Frames keep coming but no estimate is published: is the loop "
+            "stuck, or waiting on something? See the Console.",
+        )
+    if status.state == "stopped":
+        return banner_html("info", f"{name} {words}. <b>Run from start</b> (Controls) starts it again.")
+    return ""
+
+
+def source_banner(status: SourceStatus | None) -> str:
+    """What the source waits for, or the frames the student skipped; "" when neither."""
+    if status is None:
+        return ""
+    if status.waiting_for is not None:
+        return banner_html(
+            "info",
+            f"<b>Waiting for {html.escape(status.waiting_for)}</b> before frame 0 goes out, so no frame is "
+            "lost. Press <b>Play</b> (Controls) to start anyway.",
+        )
+    return skipped_banner(status)
+
+
+def skipped_banner(status: SourceStatus) -> str:
+    """Skipped frames: k of N (%), prominent with advice past ``SKIPPED_WARN_FRACTION``."""
+    skipped, sent = status.frames_skipped, status.frame_index
+    if skipped == 0 or sent == 0:
+        return ""
+    share = skipped / sent
+    text = f"Your code skipped {skipped} of {sent} frames ({100 * share:.0f} %)"
+    if share < SKIPPED_WARN_FRACTION:
+        return banner_html("info", f"{text}: it was busy when they came.")
+    return banner_html(
+        "warning",
+        f"<b>{text}</b>: it is slower than the source, so it never saw them and its estimate is not "
+        "comparable with <code>eval</code>. Turn on <b>Lockstep</b> (Controls) to hand over every frame.",
+    )
 
 
 class Errors(NamedTuple):
@@ -115,14 +185,32 @@ def metrics_markdown(has_ground_truth: bool, ground_truth_points: int, errors: E
 
 
 class StatusPanel:
-    """Source line, progress bar, student line."""
+    """Source line, progress bar, student line, and the banners that need attention."""
 
     def __init__(self, gui: viser.GuiApi) -> None:
+        self._source_banner = gui.add_html("")
+        self._student_banner = gui.add_html("")
         self._source = gui.add_markdown("**Source** waiting for the runtime")
         self._progress = gui.add_progress_bar(0.0, visible=False)
         self._student = gui.add_markdown(student_markdown(None))
 
+    @property
+    def banners_html(self) -> tuple[str, str]:
+        """(source banner, student banner) as the page has them ("" when hidden)."""
+        return self._source_banner.content, self._student_banner.content
+
+    @property
+    def texts(self) -> tuple[str, str]:
+        """(source line, student line) as the page has them."""
+        return self._source.content, self._student.content
+
     def update(self, source: SourceStatus | None, student: StudentStatus | None, rates: Rates) -> None:
+        for handle, content in (
+            (self._source_banner, source_banner(source)),
+            (self._student_banner, student_banner(student)),
+        ):
+            if handle.content != content:
+                handle.content = content
         text = source_markdown(source, rates)
         if self._source.content != text:
             self._source.content = text
@@ -141,8 +229,30 @@ class StatusPanel:
             self._student.content = text
 
 
+def past_run_of(run: int, positions: np.ndarray, errors: Errors) -> PastRun:
+    """A finished run's estimate and its errors, for the list of previous runs."""
+    if len(errors.raw) == 0:
+        return PastRun(run, positions, None, None, len(positions))
+    aligned = None if errors.aligned is None else _rmse(errors.aligned)
+    return PastRun(run, positions, _rmse(errors.raw), aligned, len(errors.raw))
+
+
+def past_runs_markdown(runs: list[PastRun]) -> str:
+    """The previous runs' ATE, newest first; "" with none."""
+    if not runs:
+        return ""
+    lines = ["**Previous runs** (faded in the scene)"]
+    for past in reversed(runs):
+        if past.ate_m is None:
+            lines.append(f"run {past.run}: {past.frames} estimates, no ground truth")
+            continue
+        aligned = "–" if past.ate_aligned_m is None else f"{past.ate_aligned_m:.3f} m"
+        lines.append(f"run {past.run}: ATE {past.ate_m:.3f} m · aligned {aligned} · {past.frames} frames")
+    return "  \n".join(lines)
+
+
 class MetricsPanel:
-    """Current error, ATE RMSE, and the error plot over frames."""
+    """Current error, ATE RMSE, the error plot over frames, the previous runs' ATE."""
 
     def __init__(self, gui: viser.GuiApi) -> None:
         self._text = gui.add_markdown("**Errors** waiting for ground truth")
@@ -158,6 +268,16 @@ class MetricsPanel:
             visible=False,
         )
         self._plotted = -1
+        self._past = gui.add_markdown("")
+
+    @property
+    def past_runs_text(self) -> str:
+        return self._past.content
+
+    def show_past_runs(self, runs: list[PastRun]) -> None:
+        text = past_runs_markdown(runs)
+        if self._past.content != text:
+            self._past.content = text
 
     @staticmethod
     def _series(aligned: bool) -> tuple[viser.uplot.Series, ...]:

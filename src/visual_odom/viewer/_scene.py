@@ -19,7 +19,7 @@ import numpy as np
 import viser
 import viser.transforms as vtf
 
-from ._trajectories import TrackRead
+from ._trajectories import PastRun, TrackRead
 from ._world import camera_wxyz_in_display, optical_to_display
 
 CHUNK_SEGMENTS = 100
@@ -27,6 +27,8 @@ CHUNK_SEGMENTS = 100
 
 GROUND_TRUTH_COLOR = (30, 170, 60)
 ESTIMATE_COLOR = (220, 40, 40)
+PAST_RUN_COLORS = ((236, 140, 140), (243, 178, 178), (248, 208, 208))
+"""The previous runs' estimates, newest first: the estimate's red, fading with age."""
 _LINE_PIXELS = 3.0
 _IDENTITY_WXYZ = np.array([1.0, 0.0, 0.0, 0.0])
 WORLD = "/world"
@@ -150,6 +152,7 @@ class TrajectoryScene:
         # Everything hangs under /world; following moves /world, never a tab's camera, so each
         # tab keeps its own orbit and no camera update can race the browser's own.
         self._world = scene.add_frame(f"{WORLD}", show_axes=False)
+        self._world_scene = scene
         scene.add_grid(
             f"{WORLD}/grid",
             width=200.0,
@@ -178,6 +181,39 @@ class TrajectoryScene:
         )
         self._alignment: tuple[float, np.ndarray, np.ndarray] | None = None
         self.follow = True
+        self._past: list[tuple[viser.LineSegmentsHandle, viser.LabelHandle]] = []
+        self._past_shown: list[int] = []
+
+    @property
+    def past_runs_drawn(self) -> list[int]:
+        """Run numbers of the previous runs drawn (faded), newest first."""
+        return list(self._past_shown)
+
+    def show_past_runs(self, runs: list[PastRun]) -> None:
+        """Draw the previous runs' estimates, faded by age (oldest palest), each labelled with its ATE."""
+        wanted = [past.run for past in reversed(runs)]
+        if wanted == self._past_shown:
+            return
+        for line, label in self._past:
+            line.remove()
+            label.remove()
+        self._past, self._past_shown = [], []
+        scene = self._world_scene
+        for age, past in enumerate(reversed(runs)):
+            if len(past.positions) < 2:
+                continue
+            points = optical_to_display(past.positions)
+            segments = np.stack([points[:-1], points[1:]], axis=1).astype(np.float32)
+            color = PAST_RUN_COLORS[min(age, len(PAST_RUN_COLORS) - 1)]
+            line = scene.add_line_segments(
+                f"{WORLD}/past_runs/run_{past.run}", segments, color, thickness=2.0, thickness_units="screen"
+            )
+            ate = "" if past.ate_m is None else f" · ATE {past.ate_m:.2f} m"
+            label = scene.add_label(
+                f"{WORLD}/past_runs/label_{past.run}", f"run {past.run}{ate}", position=points[-1]
+            )
+            self._past.append((line, label))
+            self._past_shown.append(past.run)
 
     @property
     def world_offset(self) -> np.ndarray:

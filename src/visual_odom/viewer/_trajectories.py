@@ -41,6 +41,20 @@ class Pairs(NamedTuple):
     """``(K, 3)``"""
 
 
+class PastRun(NamedTuple):
+    """The estimate of an earlier run, kept (faded in the scene) to compare with the current one."""
+
+    run: int
+    positions: np.ndarray
+    """``(N, 3)`` optical-frame positions, as the estimate was drawn."""
+    ate_m: float | None
+    """ATE RMSE against the ground truth, as published; None without ground truth."""
+    ate_aligned_m: float | None
+    """The same after the Sim(3) fit; None without a fit."""
+    frames: int
+    """Frames paired with the ground truth (or estimated, without it)."""
+
+
 class _Track:
     def __init__(self) -> None:
         self.generation = 0

@@ -5,10 +5,12 @@ Threads: the runtime's executor runs our subscription callbacks, which only stor
 the refresh thread draws the scene (20 Hz), the status (5 Hz), errors and alignment (2 Hz) and
 the console. Viser's own threads serve the page and run the control handlers.
 
-When trajectories restart: each one by itself when its stamps go back in time (the source
-restarted or looped, or the new source's stamps start earlier); both when the source changes
-(chosen or uploaded in the page, or seen in the runtime's status under a new name); the
-estimate alone when the student code is restarted from the page; both with the Reset button.
+When trajectories restart: both at a new run (the runtime's run number changes: Run from
+start, a reload on save, lockstep switched, a source switch), the estimate then kept faded as a
+previous run with its ATE (the last ``PAST_RUNS_KEPT``, for the same source); each one by itself
+when its stamps go back in time (the source rewound or looped); both when the source changes
+(which also drops the previous runs); the estimate alone when the student code alone is
+restarted from the page; both with the Reset button.
 """
 
 from __future__ import annotations
@@ -26,13 +28,13 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from ..bus import topics
 from ..bus.messages import point_to_stamped, pose_to_stamped
-from ..runtime.controls import RuntimeControls
+from ..runtime.controls import RuntimeControls, StudentStatus
 from ..trajectory.metrics import Alignment, umeyama_alignment
 from ._controls import MAX_UPLOAD_BYTES, Controls
 from ._images import JPEG_QUALITY, ImagePanels, placeholder
-from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
+from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of, past_run_of
 from ._scene import TrajectoryScene
-from ._trajectories import Pairs, TrajectoryStore
+from ._trajectories import Pairs, PastRun, TrajectoryStore
 from ._world import similarity_in_display
 
 log = logging.getLogger(__name__)
@@ -43,6 +45,9 @@ METRICS_PERIOD_S = 0.5
 LOOP_RATE_STALE_S = 3.0
 """A loop rate older than this is shown as unknown (the student stopped or never ticked)."""
 ESTIMATE_RATE_WINDOW_S = 2.0
+PAST_RUNS_KEPT = 3
+"""Previous runs' estimates kept (faded) to compare with the current one."""
+NO_DEBUG_IMAGE = "no debug image yet: call WebGUI.showImage(image) in your loop"
 
 
 class Viewer:
@@ -71,6 +76,10 @@ class Viewer:
         self._has_ground_truth = False
         self._align = False
         self._alignment_shown = False
+        self._run: int | None = None
+        self._past_runs: list[PastRun] = []
+        self._past_lock = threading.Lock()
+        self._student_state: str | None = None
         self._stop = threading.Event()
         logging.getLogger("websockets").setLevel(logging.WARNING)  # no line per tab connecting
 
@@ -110,7 +119,7 @@ class Viewer:
                 jpeg_quality=JPEG_QUALITY,
             )
             debug_image = gui.add_image(
-                placeholder(f"waiting for {topics.IMAGE_DEBUG.name}"),
+                placeholder(NO_DEBUG_IMAGE),
                 label="Debug",
                 format="jpeg",
                 jpeg_quality=JPEG_QUALITY,
@@ -127,6 +136,7 @@ class Viewer:
                 on_source_changed=self._source_changed_from_page,
                 on_student_restarted=self._store.reset_estimate,
                 on_reset=self._store.reset,
+                on_clear_past_runs=self.clear_past_runs,
                 on_align=self._set_align,
                 on_follow=self._set_follow,
                 downloads=self._downloads,
@@ -222,6 +232,9 @@ class Viewer:
             self._alignment_shown = False
         elif self._align and not self._alignment_shown:
             self._refresh_metrics()
+        with self._past_lock:
+            past = list(self._past_runs)
+        scene.show_past_runs(past)
         gt = self._store.read_ground_truth(scene.ground_truth.next_read_start())
         est = self._store.read_estimate(scene.estimate.next_read_start())
         scene.update(gt, est, self._store.latest_ground_truth_pose())
@@ -235,10 +248,44 @@ class Viewer:
         if source is not None:
             if self._source_name is not None and source.name != self._source_name:
                 self._store.reset()
+                self.clear_past_runs()  # another sequence: its runs do not compare with these
             self._source_name = source.name
+            if self._run is not None and source.run != self._run:
+                self._new_run(self._run)
+            self._run = source.run
+        self._follow_student_state(student)
         self._has_ground_truth = bool(source and source.has_ground_truth)
         self._status.update(source, student, self._rates())
         self._page_controls.refresh(source, student)
+
+    def _new_run(self, finished_run: int) -> None:
+        """The runtime started a new run: keep the last one's estimate (faded, with its ATE),
+        then start both trajectories and the debug image afresh."""
+        positions = self._store.read_estimate(0).positions
+        if len(positions) >= 2:
+            pairs = self._store.pairs()
+            past = past_run_of(finished_run, positions, errors_of(pairs, _fit(pairs)))
+            with self._past_lock:
+                self._past_runs = [*self._past_runs, past][-PAST_RUNS_KEPT:]
+        self._store.reset()
+        self._images.show_placeholder("debug", NO_DEBUG_IMAGE)
+
+    def _follow_student_state(self, student: StudentStatus | None) -> None:
+        """Grey the debug image once the student's process is gone: it is not live any more."""
+        state = None if student is None else student.state
+        if state != self._student_state and self._student_state == "running":
+            caption = {
+                "crashed": "stale: from before your code crashed",
+                "stopped": "stale: your code was stopped",
+                "finished": "your code finished: its last debug image",
+            }.get(state or "", "stale: your code is not running")
+            self._images.grey_out("debug", caption)
+        self._student_state = state
+
+    def clear_past_runs(self) -> None:
+        """Forget the previous runs' estimates (the page's Clear previous runs)."""
+        with self._past_lock:
+            self._past_runs = []
 
     def _refresh_metrics(self) -> None:
         pairs = self._store.pairs()
@@ -246,6 +293,8 @@ class Viewer:
         errors = errors_of(pairs, fit)
         gt_points, _ = self._store.counts()
         self._metrics.update(self._has_ground_truth, gt_points, errors)
+        with self._past_lock:
+            self._metrics.show_past_runs(list(self._past_runs))
         if self._align:
             self._scene.set_alignment(
                 None if fit is None else similarity_in_display(fit.scale, fit.rotation, fit.translation)
@@ -267,6 +316,13 @@ class Viewer:
             estimate_drawn_scale=self._scene.estimate.drawn_scale,
             ground_truth_chunks=self._scene.ground_truth.chunk_count,
             image_errors={name: self._images.error(name) for name in ("input", "debug")},
+            source_text=self._status.texts[0],
+            student_text=self._status.texts[1],
+            source_banner_html=self._status.banners_html[0],
+            student_banner_html=self._status.banners_html[1],
+            past_runs_text=self._metrics.past_runs_text,
+            past_runs_drawn=self._scene.past_runs_drawn,
+            image_notes={name: self._images.note(name) for name in ("input", "debug")},
         )
 
     def errors(self) -> Errors:
@@ -298,6 +354,20 @@ class PageState(NamedTuple):
     ground_truth_chunks: int
     image_errors: dict[str, str | None]
     """Per image panel (``input``, ``debug``): why its newest image is not shown, if it is not."""
+    source_text: str
+    """The Status tab's source line (markdown)."""
+    student_text: str
+    """The Status tab's student line (markdown): the same words as the terminal."""
+    source_banner_html: str
+    """What the source waits for, or the frames the student skipped ("" when neither)."""
+    student_banner_html: str
+    """The student's crash, failed start, stall or stop, highlighted ("" when none)."""
+    past_runs_text: str
+    """The previous runs with their ATE (markdown; "" with none)."""
+    past_runs_drawn: list[int]
+    """Run numbers of the previous runs drawn faded in the scene, newest first."""
+    image_notes: dict[str, str | None]
+    """Per image panel: what it says instead of a live image (placeholder, stale caption)."""
 
 
 def _fit(pairs: Pairs) -> Alignment | None:
