@@ -138,7 +138,7 @@ def test_student_exception_shows_traceback_and_runtime_keeps_serving(kitti_bag: 
     assert "about to fail" in result.stdout
     assert 'crash.py", line 14' in result.stdout and "ZeroDivisionError: student bug" in result.stdout
     assert "runpy" not in result.stdout  # the student's frames, not the runner's
-    assert "crashed (exit code 1)" in result.stderr
+    assert "crashed (exit code 1): ZeroDivisionError: student bug (crash.py:14)" in result.stderr
     summary = json.loads((tmp_path / "out" / "run.json").read_text())
     assert summary["frames_published"] == 20  # the source went on to the end
     assert summary["frames_with_estimate"] == 3

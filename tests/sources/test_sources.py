@@ -162,3 +162,31 @@ def test_bag_max_frames_ends_after_those_frames_and_their_ground_truth(kitti_bag
     truth = [i.ground_truth for i in items if i.ground_truth]
     assert source.frame_count == 5 and len(frames) == 5
     assert [t.stamp_ns for t in truth] == [f.stamp_ns for f in frames]
+
+
+def test_bag_truth_of_frame_k_goes_out_after_frame_k_minus_1_and_before_frame_k(kitti_bag: Path) -> None:
+    """So a node that looks the truth up when frame k arrives finds it, whatever the executor
+    does with two topics arriving together (the KITTI bag records the pose after the image)."""
+    items = list(open_source(bag=kitti_bag).items())
+    order = [
+        ("frame", i.frame.stamp_ns) if i.frame else ("truth", i.ground_truth.stamp_ns)
+        for i in items
+        if i.frame or i.ground_truth
+    ]  # type: ignore[union-attr]
+    frames = [stamp for kind, stamp in order if kind == "frame"]
+    assert order[:2] == [("truth", frames[0]), ("frame", frames[0])]
+    for k in range(1, len(frames)):
+        position = order.index(("frame", frames[k - 1]))
+        assert order[position + 1] == ("truth", frames[k])  # right after frame k-1
+    assert order[-1] == ("frame", frames[-1])  # no truth without its frame
+    truth_items = [i for i in items if i.ground_truth is not None]
+    assert all(i.passthrough is not None and i.passthrough[0] == topics.GT_POSE.name for i in truth_items)
+    offsets = [i.offset_s for i in items]
+    assert offsets == sorted(offsets)  # nothing goes out later than recorded
+
+
+def test_a_bag_cut_short_sends_no_truth_past_its_last_frame(kitti_bag: Path) -> None:
+    items = list(open_source(bag=kitti_bag, max_frames=5).items())
+    frames = [i.frame.stamp_ns for i in items if i.frame is not None]
+    truth = [i.ground_truth.stamp_ns for i in items if i.ground_truth is not None]
+    assert len(frames) == 5 and truth == frames

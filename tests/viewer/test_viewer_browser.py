@@ -185,10 +185,10 @@ def test_the_student_code_stops_and_restarts_from_the_page(page) -> None:  # typ
     page.get_by_role("tab", name="Controls").click()
     page.get_by_role("button", name="Stop student").click()
     page.get_by_role("tab", name="Status").click()
-    expect(page.get_by_text(re.compile(r"Student code exited with code"))).to_be_visible()
+    expect(page.get_by_text("Student code stopped by you")).to_be_visible()
     expect(page.get_by_text("Estimates –")).to_be_visible()  # nobody estimates any more
     page.get_by_role("tab", name="Controls").click()
-    page.get_by_role("button", name="Restart student").click()
+    page.get_by_role("button", name="Run from start").click()
     page.get_by_role("tab", name="Status").click()
     expect(page.get_by_text("Student code running")).to_be_visible()
     expect(page.get_by_text(re.compile(r"Estimates \d+\.\d Hz"))).to_be_visible()  # the new process works

@@ -131,7 +131,7 @@ class Runtime:
         self._intrinsics: CameraIntrinsics | None = None
         self._wait_for_listener = wait_for_listener
         self._hold_timeout_s = hold_timeout_s
-        self._run = 0
+        self._run = 1
         self._run_lock = threading.RLock()
         """One run change at a time (Run button, a source switch, a reload, lockstep)."""
         self._hold_lock = threading.Lock()
@@ -179,6 +179,8 @@ class Runtime:
         self._spin_thread.start()
         self.playback.start()
         self._await_pass_start()
+        if self._bridge:
+            self._say(f"run {self._run}: {self._describe_input(started=False)}")
         known = self._input_readers()
         if self.student is not None:
             self.student.start()
@@ -468,14 +470,14 @@ class Runtime:
                     self._say(f"{self.student.path.name} could not start: {err}", logging.ERROR)
             self._hold_for_listener(known)
 
-    def _describe_input(self) -> str:
+    def _describe_input(self, started: bool = True) -> str:
         source = self.playback.source
         text = f"{source.name} from frame 0"
         k = self._intrinsics
         if k is not None:
             text += f", {k.width}×{k.height}, fx {k.fx:.1f} fy {k.fy:.1f} cx {k.cx:.1f} cy {k.cy:.1f}"
         if self.student is not None:
-            text += f", {self.student.path.name} started again"
+            text += f", {self.student.path.name} started{' again' if started else ''}"
         return text
 
     def set_playback_rate(self, rate: float) -> None:
