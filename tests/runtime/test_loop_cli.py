@@ -123,3 +123,32 @@ def test_serve_with_no_wait_plays_at_once(kitti_bag: Path, tmp_path: Path) -> No
         _wait_for_line(lines, r"end of input: bag kitti00_20f", timeout=60)  # nobody listened
     finally:
         stop_cli(server)
+
+
+STUCK = """
+import time, WebGUI
+last, answered = -1, 0
+while True:
+    image = WebGUI.getImage()
+    if image is not None and WebGUI.getFrameIndex() != last:
+        last = WebGUI.getFrameIndex()
+        WebGUI.showEstimatedPoint(WebGUI.getGT())
+        answered += 1
+        while answered == 3:  # the student's bug: a loop that never ends
+            time.sleep(0.1)
+"""
+
+
+@pytest.mark.slow
+def test_a_stuck_loop_reads_running_no_estimate_for_n_s(kitti_bag: Path, tmp_path: Path) -> None:
+    student = tmp_path / "stuck.py"
+    student.write_text(STUCK)
+    runner = start_cli("run", student, "--bag", kitti_bag, "--loop", "--no-gui")
+    lines = _lines_of(runner)
+    try:
+        line = _wait_for_line(
+            lines, r"student code stuck\.py running, no estimate for \d+ s: frames keep coming"
+        )
+    finally:
+        stop_cli(runner)
+    assert int(re.search(r"for (\d+) s", line).group(1)) >= 3  # type: ignore[union-attr]

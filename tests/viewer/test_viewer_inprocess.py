@@ -78,6 +78,16 @@ class FakeControls:
     def restart_source(self) -> None:
         self._record("restart_source")
 
+    def run_from_start(self) -> None:
+        with self.lock:
+            self.source = self.source._replace(run=self.source.run + 1, frame_index=0)
+        self._record("run_from_start")
+
+    def set_lockstep(self, on: bool) -> None:
+        with self.lock:
+            self.source = self.source._replace(lockstep=on)
+        self._record("set_lockstep", on)
+
     def set_playback_rate(self, rate: float) -> None:
         self._record("set_playback_rate", rate)
 
@@ -327,7 +337,7 @@ def test_the_page_shows_status_and_console(page, under_test: ViewerUnderTest) ->
     expect(page.get_by_text("Student code running")).to_be_visible()
     with under_test.controls.lock:
         under_test.controls.student = StudentStatus("crashed", 1, "/tmp/exercise.py")
-    expect(page.get_by_text("crashed (code 1)")).to_be_visible(timeout=10_000)
+    expect(page.get_by_text("crashed (exit code 1)").first).to_be_visible(timeout=10_000)
     under_test.controls.print("Traceback (most recent call last):")
     under_test.controls.print('  File "exercise.py", line 3, in <module>')
     open_tab(page, "Console")
@@ -359,10 +369,14 @@ def test_controls_reach_the_runtime(page, under_test: ViewerUnderTest) -> None: 
     open_tab(page, "Controls")
     page.get_by_role("button", name="Pause").click()
     controls.wait_for_call("pause")
-    page.get_by_role("button", name="Restart", exact=True).click()
+    page.get_by_role("button", name="Run from start").click()
+    controls.wait_for_call("run_from_start")
+    page.get_by_role("button", name="Rewind source only").click()
     controls.wait_for_call("restart_source")
-    page.get_by_role("button", name="Restart student").click()
+    page.get_by_role("button", name="Restart student only").click()
     controls.wait_for_call("restart_student")
+    page.get_by_role("checkbox", name="Lockstep").click()
+    assert controls.wait_for_call("set_lockstep") is True
     page.get_by_text("Loop", exact=True).click()
     assert controls.wait_for_call("set_loop") is True
 

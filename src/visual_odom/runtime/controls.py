@@ -57,6 +57,8 @@ class StudentStatus(NamedTuple):
     """Crashed: the exception's last line (with file:line); could not start: why."""
     no_estimate_s: float | None = None
     """Running with frames coming and no estimate for this long (at least ``STALL_S``); else None."""
+    reloads_on_save: bool = False
+    """A saved change to the file starts a new run (``run`` without ``--no-reload``)."""
 
 
 def describe_student(status: StudentStatus) -> str:

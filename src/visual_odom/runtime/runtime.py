@@ -42,6 +42,7 @@ LOCKSTEP_TIMEOUT_S = 10.0
 SUBSCRIBER_WAIT_S = 30.0
 DISCOVERY_SETTLE_S = 1.0
 IN_FLIGHT_S = 1.0
+STALL_CHECK_S = 0.5
 PASS_START_WAIT_S = 10.0
 """Longest wait for a pass's first frame (a bag or video gives it in milliseconds)."""
 
@@ -171,6 +172,8 @@ class Runtime:
             FileWatcher(student_path, self._student_file_changed) if student_path and reload else None
         )
         self._spin_thread = threading.Thread(target=self.executor.spin, name="runtime-executor", daemon=True)
+        self._closing = threading.Event()
+        self._stall_watch = threading.Thread(target=self._watch_for_stalls, name="stall-watch", daemon=True)
 
     # --- life cycle
     def start(self) -> None:
@@ -187,6 +190,8 @@ class Runtime:
         self._hold_for_listener(known)
         if self._watcher is not None:
             self._watcher.start()
+        if self.student is not None:
+            self._stall_watch.start()
 
     def _await_pass_start(self) -> None:
         """Until the walk has read the new pass's first frame and announced its camera (so a
@@ -268,7 +273,23 @@ class Runtime:
             self._waiting_for = None
         self.playback.resume()
 
+    def _watch_for_stalls(self) -> None:
+        """Say in the terminal (and the console) when the student's loop stops answering frames,
+        and when it answers again: the words the page shows."""
+        stalled = False
+        while not self._closing.wait(STALL_CHECK_S):
+            status = self.student_status()
+            if status.no_estimate_s is not None and not stalled:
+                name = Path(status.path or "").name
+                self._say(
+                    f"student code {name} {describe_student(status)}: frames keep coming", logging.WARNING
+                )
+            elif stalled and status.no_estimate_s is None and status.state == "running":
+                self._say(f"student code {Path(status.path or '').name} estimates again")
+            stalled = status.no_estimate_s is not None
+
     def close(self) -> None:
+        self._closing.set()
         if self._watcher is not None:
             self._watcher.stop()
         self.playback.stop(join=False)
@@ -421,7 +442,7 @@ class Runtime:
     def student_status(self) -> StudentStatus:
         if self.student is None:
             return StudentStatus("none", None, None)
-        status = self.student.status()
+        status = self.student.status()._replace(reloads_on_save=self._watcher is not None)
         unanswered = self.recorder.unanswered_since
         if status.state == "running" and unanswered is not None:
             now = time.monotonic()
@@ -466,9 +487,20 @@ class Runtime:
             if self.student is not None:
                 try:
                     self.student.start()
-                except StudentCodeError as err:
-                    self._say(f"{self.student.path.name} could not start: {err}", logging.ERROR)
+                except StudentCodeError:
+                    self._say_could_not_start()
             self._hold_for_listener(known)
+
+    def _say_could_not_start(self) -> None:
+        assert self.student is not None
+        advice = (
+            "fix the file and save: it runs again"
+            if self._watcher
+            else "fix the file and press Run from start"
+        )
+        self._say(
+            f"{self.student.path.name} {describe_student(self.student.status())}; {advice}", logging.ERROR
+        )
 
     def _describe_input(self, started: bool = True) -> str:
         source = self.playback.source
@@ -521,8 +553,8 @@ class Runtime:
         self._run_started_at = time.monotonic()
         try:
             self.student.start()
-        except StudentCodeError as err:
-            self._say(f"{self.student.path.name} could not start: {err}", logging.ERROR)
+        except StudentCodeError:
+            self._say_could_not_start()
             raise
         self._say(
             f"{self.student.path.name} started again at frame {self.playback.frames_emitted} of the pass: "

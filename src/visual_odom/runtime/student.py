@@ -69,7 +69,7 @@ class StudentProcess:
             try:
                 check_student_file(self.path)
             except StudentCodeError as err:
-                self._start_error = str(err)
+                self._start_error = str(err).split("; ")[0]  # what is wrong; the caller says what to do
                 self._process = None
                 raise
             self._start_error = None

@@ -55,10 +55,11 @@ def source_markdown(status: SourceStatus | None, rates: Rates) -> str:
         extras = ["lockstep"]
     if status.loop:
         extras.append("looping")
+    source_hz = status.rate_hz if state == "playing" else None  # a rate from before the pause is no rate
     return (
         f"**Source** {status.name} · {state} ({', '.join(extras)})  \n"
         f"Frame {status.frame_index}{total}  \n"
-        f"Source {_hz(status.rate_hz)} · Student loop {_hz(rates.loop_hz)} · "
+        f"Source {_hz(source_hz)} · Student loop {_hz(rates.loop_hz)} · "
         f"Estimates {_hz(rates.estimate_hz)}"
     )
 
@@ -102,13 +103,15 @@ def student_banner(status: StudentStatus | None) -> str:
         return ""
     name = html.escape(status.path.rsplit("/", 1)[-1]) if status.path else "your code"
     words = html.escape(describe_student(status))
+    fix = (
+        "Fix the file and save: it runs again."
+        if status.reloads_on_save
+        else "Fix the file, then Run from start."
+    )
     if status.state == "crashed":
-        return banner_html(
-            "error",
-            f"<b>{name} {words}</b><br>The traceback is in the Console. Fix the file and save: it runs again",
-        )
+        return banner_html("error", f"<b>{name} {words}</b><br>The traceback is in the Console. {fix}")
     if status.state == "could not start":
-        return banner_html("error", f"<b>{name} {words}</b><br>Fix the file and save: it runs again.")
+        return banner_html("error", f"<b>{name} {words}</b><br>{fix}")
     if status.state == "running" and status.no_estimate_s is not None:
         return banner_html(
             "warning",

@@ -209,8 +209,11 @@ class TrajectoryScene:
                 f"{WORLD}/past_runs/run_{past.run}", segments, color, thickness=2.0, thickness_units="screen"
             )
             ate = "" if past.ate_m is None else f" · ATE {past.ate_m:.2f} m"
+            # runs of the same code end at the same place: their labels are stacked, newest lowest
             label = scene.add_label(
-                f"{WORLD}/past_runs/label_{past.run}", f"run {past.run}{ate}", position=points[-1]
+                f"{WORLD}/past_runs/label_{past.run}",
+                f"run {past.run}{ate}",
+                position=points[-1] + np.array([0.0, 0.0, 1.0 + 1.5 * age]),
             )
             self._past.append((line, label))
             self._past_shown.append(past.run)

@@ -193,6 +193,7 @@ class Viewer:
     # --- page actions
     def _source_changed_from_page(self) -> None:
         self._store.reset()
+        self.clear_past_runs()  # another sequence: its runs do not compare with these
         source = self._controls.source_status()
         self._source_name = source.name if source is not None else None
 
@@ -278,6 +279,7 @@ class Viewer:
                 "crashed": "stale: from before your code crashed",
                 "stopped": "stale: your code was stopped",
                 "finished": "your code finished: its last debug image",
+                "could not start": "no debug image: your code could not start",
             }.get(state or "", "stale: your code is not running")
             self._images.grey_out("debug", caption)
         self._student_state = state
