@@ -208,8 +208,10 @@ class StatusPanel:
         return self._source.content, self._student.content
 
     def update(self, source: SourceStatus | None, student: StudentStatus | None, rates: Rates) -> None:
+        gone = student is not None and student.state in ("crashed", "could not start")
+        waiting = source_banner(source) if not (gone and source and source.waiting_for) else ""
         for handle, content in (
-            (self._source_banner, source_banner(source)),
+            (self._source_banner, waiting),
             (self._student_banner, student_banner(student)),
         ):
             if handle.content != content:

@@ -209,11 +209,12 @@ class TrajectoryScene:
                 f"{WORLD}/past_runs/run_{past.run}", segments, color, thickness=2.0, thickness_units="screen"
             )
             ate = "" if past.ate_m is None else f" · ATE {past.ate_m:.2f} m"
-            # runs of the same code end at the same place: their labels are stacked, newest lowest
+            # runs of similar code end at the same place: older labels sit further back along their line
+            anchor = points[max(0, round((len(points) - 1) * (1.0 - 0.2 * age)))]
             label = scene.add_label(
                 f"{WORLD}/past_runs/label_{past.run}",
                 f"run {past.run}{ate}",
-                position=points[-1] + np.array([0.0, 0.0, 1.0 + 1.5 * age]),
+                position=anchor + np.array([0.0, 0.0, 1.0]),
             )
             self._past.append((line, label))
             self._past_shown.append(past.run)
