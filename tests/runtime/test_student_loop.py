@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from conftest import wait_until
+from visual_odom.bus import topics
 from visual_odom.runtime.controls import describe_student
 from visual_odom.runtime.runtime import Runtime
 from visual_odom.runtime.student import StudentProcess
@@ -41,9 +42,7 @@ def test_run_from_start_rewind_and_restart_each_leave_a_consistent_state(
     student = tmp_path / "logger.py"
     student.write_text(LOGGER)
     log = tmp_path / "frames.txt"
-    runtime = Runtime(
-        open_source(bag=kitti_bag), rate=2.0, loop=True, student_path=student, hold_timeout_s=30
-    )
+    runtime = Runtime(open_source(bag=kitti_bag), rate=0.5, student_path=student, hold_timeout_s=30)
     console: list[str] = []
     runtime.add_console_listener(console.append)
     try:
@@ -71,11 +70,15 @@ def test_run_from_start_rewind_and_restart_each_leave_a_consistent_state(
         assert runtime.recorder.summary()["frames_skipped"] == 0
 
         # the student alone: it starts at the source's frame, and getFrameIndex() says which
+        runtime.pause()
+        at = runtime.source_status().frame_index
         runtime.restart_student()
         pids = {pid for pid, _ in _lines(log)}
+        assert wait_until(lambda: runtime.node.count_subscribers(topics.IMAGE_RAW.name) >= 1, timeout=30)
+        runtime.resume()
         assert wait_until(lambda: {pid for pid, _ in _lines(log)} - pids, timeout=30)
         third = [k for pid, k in _lines(log) if pid not in pids]
-        assert third[0] > 0
+        assert third[0] >= at > 0
         assert runtime.student_status().state == "running"
 
         runtime.stop_student()
