@@ -28,6 +28,7 @@ from visual_odom.errors import VideoError
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
 from visual_odom.types import ns_to_stamp
 from visual_odom.viewer import Viewer
+from visual_odom.viewer._viewer import NO_DEBUG_IMAGE
 
 SEC = 1_000_000_000
 T0 = 1_700_000_000 * SEC
@@ -265,6 +266,55 @@ def test_a_source_that_starts_again_starts_the_trajectories_again(
     publish_run(bus, viewer, truth[:5], truth[:5], start_ns=T0 + 100 * SEC)  # restarted: same stamps again
     assert viewer.trajectory_counts() == (5, 5)
     assert float(viewer.errors().raw.max()) == 0.0
+
+
+def test_a_new_run_keeps_the_last_estimate_faded_with_its_ate_until_cleared(
+    bus: Bus, under_test: ViewerUnderTest
+) -> None:
+    viewer, controls = under_test.viewer, under_test.controls
+    viewer.clear_past_runs()
+    truth = kitti_truth(20)
+    publish_run(bus, viewer, truth, 0.5 * truth, start_ns=T0 + 200 * SEC)
+    run = controls.source_status().run
+    controls.run_from_start()  # what Run, a save or Lockstep does in the runtime
+    wait_for(lambda: viewer.page_state().past_runs_drawn == [run], what="the last run drawn faded")
+    wait_for(lambda: viewer.trajectory_counts() == (0, 0), what="empty trajectories for the new run")
+    ate = float(np.sqrt(np.mean(np.sum((0.5 * truth) ** 2, axis=1))))
+    wait_for(
+        lambda: (
+            f"run {run}: ATE {ate:.3f} m · aligned 0.000 m · 20 frames" in viewer.page_state().past_runs_text
+        )
+    )
+    assert viewer.page_state().image_notes["debug"] == NO_DEBUG_IMAGE
+    publish_run(bus, viewer, truth, truth, start_ns=T0 + 200 * SEC)
+    controls.run_from_start()
+    wait_for(lambda: viewer.page_state().past_runs_drawn == [run + 1, run], what="two runs, newest first")
+    viewer.clear_past_runs()  # the page's Clear previous runs
+    wait_for(lambda: viewer.page_state().past_runs_drawn == [], what="no previous run drawn")
+    assert viewer.page_state().past_runs_text == "" or wait_until(
+        lambda: viewer.page_state().past_runs_text == ""
+    )
+
+
+def test_the_debug_image_greys_once_the_student_is_gone(bus: Bus, under_test: ViewerUnderTest) -> None:
+    viewer, controls = under_test.viewer, under_test.controls
+    shown, _ = viewer.frames_shown()["debug"]
+    bus.publish_image(T0, np.full((376, 1241, 3), 200, dtype=np.uint8), debug=True)
+    wait_for(lambda: viewer.frames_shown()["debug"][0] > shown, what="a debug image shown")
+    assert viewer.page_state().image_notes["debug"] is None  # live
+    with controls.lock:
+        controls.student = StudentStatus(
+            "crashed", 1, "/tmp/exercise.py", "ZeroDivisionError: x (exercise.py:3)"
+        )
+    try:
+        wait_for(lambda: viewer.page_state().image_notes["debug"] == "stale: from before your code crashed")
+        assert (
+            "crashed (exit code 1): ZeroDivisionError: x (exercise.py:3)"
+            in viewer.page_state().student_banner_html
+        )
+    finally:
+        with controls.lock:
+            controls.student = StudentStatus("running", None, "/tmp/exercise.py")
 
 
 def test_image_panels_show_the_newest_frame_at_a_bounded_rate(bus: Bus, under_test: ViewerUnderTest) -> None:
