@@ -244,3 +244,25 @@ def test_an_upload_mid_run_restarts_the_reference_with_the_new_size(  # type: ig
     console = console_text(page)
     assert "image size changed" not in console and "Traceback" not in console.split(line[:20])[-1]
     page.screenshot(path=str(tmp_path / "upload.png"))
+
+
+def test_serve_says_what_frame_0_waits_for_and_play_starts_it(browser, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    bag = kitti_to_bag(KITTI_FIXTURE, tmp_path / "bag", frames=BAG_FRAMES)
+    cli = Cli("serve", "--bag", bag, "--port", free_port())
+    context = browser.new_context(viewport={"width": 1280, "height": 900})
+    try:
+        url = cli.wait_for(r"http://127\.0\.0\.1:\d+")
+        page = context.new_page()
+        page.goto(url)
+        waiting = page.locator(".visual-odom-info").filter(has_text="Waiting for a node to subscribe")
+        expect(waiting).to_contain_text("/visual_odom/image_raw")
+        expect(page.get_by_text(f"Frame 0 of {BAG_FRAMES}")).to_be_visible()
+        page.screenshot(path=str(tmp_path / "serve_waiting.png"))
+        tab(page, "Controls")
+        page.get_by_role("button", name="Play", exact=True).click()
+        tab(page, "Status")
+        expect(page.get_by_text(re.compile(r"Frame [1-9]\d* of"))).to_be_visible()
+        expect(waiting).to_have_count(0)
+    finally:
+        context.close()
+        cli.stop()

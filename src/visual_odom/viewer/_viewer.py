@@ -47,7 +47,9 @@ LOOP_RATE_STALE_S = 3.0
 ESTIMATE_RATE_WINDOW_S = 2.0
 PAST_RUNS_KEPT = 3
 """Previous runs' estimates kept (faded) to compare with the current one."""
-NO_DEBUG_IMAGE = "no debug image yet: call WebGUI.showImage(image) in your loop"
+NO_DEBUG_IMAGE = (
+    "no debug image yet: call WebGUI.showImage(image) in your loop, or publish /webgui/image_debug"
+)
 
 
 class Viewer:
