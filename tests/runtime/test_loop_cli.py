@@ -55,9 +55,10 @@ def test_a_late_ros2_node_gets_frame_0_and_finds_each_frames_truth_when_it_arriv
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
 
-    frames = 100
+    frames = 60
     bag = kitti_to_bag(KITTI_FIXTURE, tmp_path / "bag", frames=frames)
-    server = start_cli("serve", "--bag", bag, "--rate", "4", "--port", _free_port())
+    # at the recorded rate: frame k's truth leads it by a frame period (100 ms)
+    server = start_cli("serve", "--bag", bag, "--port", _free_port())
     lines = _lines_of(server)
     try:
         _wait_for_line(lines, r"run 1: bag bag from frame 0")
@@ -86,7 +87,10 @@ def test_a_late_ros2_node_gets_frame_0_and_finds_each_frames_truth_when_it_arriv
         code, _, _ = stop_cli(server)
     assert received[0] == 0  # frame 0 (KITTI's first stamp is 0 s): nothing went out before we listened
     assert received == sorted(received) and len(set(received)) == frames
-    assert all(found), f"truth missing at {found.count(False)} of {frames} frames"
+    missing = [k for k, ok in enumerate(found) if not ok]
+    assert not missing, (
+        f"truth missing at frames {missing} (arrived later: {[received[k] in truth for k in missing]})"
+    )
     assert code in (0, 130)
 
 

@@ -32,7 +32,7 @@ class Playback:
         loop: bool = False,
         gate: Callable[[Frame], None] | None = None,
         lockstep: bool | None = None,
-        paused: bool = False,
+        held: bool = False,
         on_pass_start: Callable[[FrameSource, Frame], None] | None = None,
     ) -> None:
         _check_rate(rate)
@@ -44,7 +44,10 @@ class Playback:
         self._on_pass_start = on_pass_start
         self.rate = rate
         self.loop = loop
-        self.paused = paused
+        self.paused = False
+        self.held = held
+        """Nothing goes out, not even what comes before the next frame: the runtime waits for
+        someone to listen before a pass starts (``release`` ends it)."""
         self.finished = threading.Event()
         self.error: VisualOdomError | None = None
         """Why the last pass ended early (a bag that cannot be read on, say); ``finished`` is set."""
@@ -82,14 +85,20 @@ class Playback:
     def set_lockstep(self, on: bool) -> None:
         self._change(lockstep=on and self._gate is not None)
 
-    def restart(self, source: FrameSource | None = None, *, paused: bool | None = None) -> None:
-        """Start over from the beginning, of ``source`` if one is given; ``paused``: the new
-        pass holds its first item until ``resume``."""
+    def hold(self) -> None:
+        self._change(held=True)
+
+    def release(self) -> None:
+        self._change(held=False)
+
+    def restart(self, source: FrameSource | None = None, *, held: bool | None = None) -> None:
+        """Start over from the beginning, of ``source`` if one is given; ``held``: the new pass
+        holds its first item until ``release``."""
         with self._wake:
             if source is not None:
                 self.source = source
-            if paused is not None:
-                self.paused = paused
+            if held is not None:
+                self.held = held
             self._generation += 1
             self.finished.clear()
             self._wake.notify_all()
@@ -174,12 +183,16 @@ class Playback:
         yield from items
 
     def _wait_until_due(self, item: SourceItem, generation: int, pace: _Pace) -> bool:
-        """Block while paused or until the item's time has come; False if interrupted."""
+        """Block while held, paused or until the item's time has come; False if interrupted."""
         paced = item.offset_s is not None and not self.lockstep
         with self._wake:
             while True:
                 if self._generation != generation:
                     return False
+                if self.held:
+                    self._wake.wait()
+                    pace.anchor = None
+                    continue
                 if self.paused:
                     self._wake.wait()
                     pace.anchor = None

@@ -160,7 +160,7 @@ class Runtime:
             loop=loop,
             gate=self._wait_for_estimate,
             lockstep=lockstep,
-            paused=self._holds,
+            held=self._holds,
             on_pass_start=self._pass_start,
         )
         self.student = (
@@ -233,7 +233,8 @@ class Runtime:
         return f"a node to subscribe to {topic} (start yours now)"
 
     def _hold_for_listener(self, known: set[tuple[int, ...]]) -> None:
-        """Keep the source paused at frame 0 until someone listens, then play (Play cuts it short)."""
+        """Hold the source at frame 0 until someone listens, then play (Play cuts it short).
+        Held, nothing goes out: not frame 0's ground truth either, which a late node would miss."""
         if not self._holds:
             return
         if not self._wait_for_listener:
@@ -243,7 +244,7 @@ class Runtime:
             self._hold_token += 1
             token = self._hold_token
             self._waiting_for = self._listener_words()
-        self.playback.pause()
+        self.playback.hold()
         threading.Thread(target=self._hold, args=(token, known), name="hold-frame-0", daemon=True).start()
 
     def _hold(self, token: int, known: set[tuple[int, ...]]) -> None:
@@ -272,6 +273,7 @@ class Runtime:
             self._hold_token += 1
             self._waiting_for = None
         self.playback.resume()
+        self.playback.release()
 
     def _watch_for_stalls(self) -> None:
         """Say in the terminal (and the console) when the student's loop stops answering frames,
@@ -429,7 +431,7 @@ class Runtime:
             frame_count=source.frame_count,
             rate_hz=self.playback.rate_hz,
             playback_rate=self.playback.rate,
-            paused=self.playback.paused,
+            paused=self.playback.paused or self.playback.held,
             loop=self.playback.loop,
             finished=self.playback.finished.is_set(),
             has_ground_truth=source.has_ground_truth,
@@ -456,6 +458,7 @@ class Runtime:
             self._hold_token += 1
             self._waiting_for = None
         self.playback.pause()
+        self.playback.release()
 
     def resume(self) -> None:
         self._end_hold(None)
@@ -480,7 +483,7 @@ class Runtime:
             self._pass_started.clear()
             with self._hold_lock:
                 self._hold_token += 1  # a hold of the last run ends here
-            self._start_over(source, paused=self._holds)
+            self._start_over(source, held=self._holds)
             self._await_pass_start()
             self._say(f"run {self._run}: {self._describe_input()}")
             known = self._input_readers()
@@ -532,13 +535,13 @@ class Runtime:
         """Another source is a new run: the student starts again with its camera and frame size."""
         self.run_from_start(self._sources[name])
 
-    def _start_over(self, source: FrameSource | None = None, paused: bool | None = None) -> None:
+    def _start_over(self, source: FrameSource | None = None, held: bool | None = None) -> None:
         """Play from the start (of ``source``, if given), with nothing recorded and the
         intrinsics sent again."""
         self.recorder.reset()
         if source is not None:
             self._intrinsics = None
-        self.playback.restart(source, paused=paused)
+        self.playback.restart(source, held=held)
 
     def use_video(self, path: Path) -> None:
         source = open_source(video=path)
