@@ -1,7 +1,8 @@
 """The student's loop, as a student lives it: ``visual-odom run student.py --bag BAG`` in a child
 process, the file edited and saved by the test, the page read in chromium.
 
-One runtime and one browser for the module; the tests run in order on the same session: a slow
+First ``serve`` on its own (what frame 0 waits for, Play). Then one runtime and one browser for
+the rest, in order on the same session: a slow
 student whose skipped frames are reported, then Lockstep; a save that runs from frame 0 and keeps
 the last runs faded; a SyntaxError on save, then the fix; a crash; the reference with an upload
 of another size. Each test saves screenshots in its tmp folder.
@@ -146,6 +147,29 @@ def console_text(page) -> str:  # type: ignore[no-untyped-def]
     return page.locator(".visual-odom-console").first.inner_text()
 
 
+def test_serve_says_what_frame_0_waits_for_and_play_starts_it(browser, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """First in the module: the ``run`` session's student, once started, would be the listener."""
+    bag = kitti_to_bag(KITTI_FIXTURE, tmp_path / "bag", frames=BAG_FRAMES)
+    cli = Cli("serve", "--bag", bag, "--port", free_port())
+    context = browser.new_context(viewport={"width": 1280, "height": 900})
+    try:
+        url = cli.wait_for(r"http://127\.0\.0\.1:\d+")
+        page = context.new_page()
+        page.goto(url)
+        waiting = page.locator(".visual-odom-info").filter(has_text="Waiting for a node to subscribe")
+        expect(waiting).to_contain_text("/visual_odom/image_raw")
+        expect(page.get_by_text(f"Frame 0 of {BAG_FRAMES}")).to_be_visible()
+        page.screenshot(path=str(tmp_path / "serve_waiting.png"))
+        tab(page, "Controls")
+        page.get_by_role("button", name="Play", exact=True).click()
+        tab(page, "Status")
+        expect(page.get_by_text(re.compile(r"Frame [1-9]\d* of"))).to_be_visible()
+        expect(waiting).to_have_count(0)
+    finally:
+        context.close()
+        cli.stop()
+
+
 def test_a_slow_student_is_told_it_skips_frames_and_lockstep_hands_over_every_one(  # type: ignore[no-untyped-def]
     page, session, tmp_path: Path
 ) -> None:
@@ -197,7 +221,8 @@ def test_a_syntax_error_on_save_says_where_and_the_fix_runs_again(  # type: igno
     tab(page, "Status")
     error = page.locator(".visual-odom-error")
     expect(error).to_contain_text("could not start: student.py:4: SyntaxError")
-    expect(page.get_by_text(re.compile(r"Waiting for student\.py to subscribe"))).to_be_visible()
+    expect(page.get_by_text(re.compile(r"Source bag bag · waiting at frame 0"))).to_be_visible()
+    expect(page.get_by_text(re.compile(r"Waiting for student\.py"))).to_have_count(0)  # it cannot: said above
     page.screenshot(path=str(tmp_path / "syntax_error.png"))
     tab(page, "Console")
     assert "student.py:4: SyntaxError" in console_text(page)
@@ -244,25 +269,3 @@ def test_an_upload_mid_run_restarts_the_reference_with_the_new_size(  # type: ig
     console = console_text(page)
     assert "image size changed" not in console and "Traceback" not in console.split(line[:20])[-1]
     page.screenshot(path=str(tmp_path / "upload.png"))
-
-
-def test_serve_says_what_frame_0_waits_for_and_play_starts_it(browser, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    bag = kitti_to_bag(KITTI_FIXTURE, tmp_path / "bag", frames=BAG_FRAMES)
-    cli = Cli("serve", "--bag", bag, "--port", free_port())
-    context = browser.new_context(viewport={"width": 1280, "height": 900})
-    try:
-        url = cli.wait_for(r"http://127\.0\.0\.1:\d+")
-        page = context.new_page()
-        page.goto(url)
-        waiting = page.locator(".visual-odom-info").filter(has_text="Waiting for a node to subscribe")
-        expect(waiting).to_contain_text("/visual_odom/image_raw")
-        expect(page.get_by_text(f"Frame 0 of {BAG_FRAMES}")).to_be_visible()
-        page.screenshot(path=str(tmp_path / "serve_waiting.png"))
-        tab(page, "Controls")
-        page.get_by_role("button", name="Play", exact=True).click()
-        tab(page, "Status")
-        expect(page.get_by_text(re.compile(r"Frame [1-9]\d* of"))).to_be_visible()
-        expect(waiting).to_have_count(0)
-    finally:
-        context.close()
-        cli.stop()

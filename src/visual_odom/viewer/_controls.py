@@ -247,7 +247,9 @@ class Controls:
     def _lockstep_changed(self, event: viser.GuiEvent[Any]) -> None:
         if event.client is None:
             return
-        on = bool(event.target.value)
+        # A click switches it: the box's value may already be the refresh's (5 Hz) copy of the old state.
+        status = self._controls.source_status()
+        on = not status.lockstep if status is not None else bool(event.target.value)
         if self._run(
             lambda: self._controls.set_lockstep(on), self._source_message, "Setting lockstep failed"
         ):
