@@ -40,7 +40,9 @@ while True:
 """
 
 
-def _run(bag: Path, work: Path, frames: int, *, rate: float, lockstep: bool) -> tuple[Runtime, dict[int, float], float]:
+def _run(
+    bag: Path, work: Path, frames: int, *, rate: float, lockstep: bool
+) -> tuple[Runtime, dict[int, float], float]:
     student = work / "student.py"
     student.write_text(STUDENT)
     runtime = Runtime(open_source(bag=bag), rate=rate, lockstep=lockstep, student_path=student)
@@ -56,9 +58,13 @@ def _run(bag: Path, work: Path, frames: int, *, rate: float, lockstep: bool) -> 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--frames", type=int, default=100)
-    parser.add_argument("--rate", type=float, default=3.0, help="playback rate for the latency run (3 = 30 Hz)")
+    parser.add_argument(
+        "--rate", type=float, default=3.0, help="playback rate for the latency run (3 = 30 Hz)"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
@@ -69,17 +75,25 @@ def main() -> None:
         latencies_ms = np.array([(returned[s] - published[s]) * 1e3 for s in returned if s in published])
         lost = sorted(runtime.recorder.published_at.keys() - returned.keys())
         lost = [sorted(published).index(s) for s in lost]
-        print(f"latency source -> WebGUI.getImage() over {len(latencies_ms)} frames of 1241x376 at {10 * args.rate:g} Hz:")
-        print(f"  median {np.median(latencies_ms):.2f} ms, p99 {np.percentile(latencies_ms, 99):.2f} ms, frames lost {lost}")
+        print(
+            f"latency source -> WebGUI.getImage() over {len(latencies_ms)} frames of 1241x376 at {10 * args.rate:g} Hz:"
+        )
+        print(
+            f"  median {np.median(latencies_ms):.2f} ms, p99 {np.percentile(latencies_ms, 99):.2f} ms, frames lost {lost}"
+        )
 
         runtime, returned, wall = _run(bag, work, args.frames, rate=1.0, lockstep=True)
         summary = runtime.recorder.summary()
         first, last = min(runtime.recorder.published_at.values()), max(runtime.recorder.published_at.values())
         throughput = (summary["frames_with_estimate"] - 1) / (last - first)  # type: ignore[operator]
-        print(f"lockstep with a do-nothing student: {summary['frames_with_estimate']}/{args.frames} frames estimated,")
+        print(
+            f"lockstep with a do-nothing student: {summary['frames_with_estimate']}/{args.frames} frames estimated,"
+        )
         turnaround = np.array(runtime.recorder.turnaround_ms())
         print(f"  throughput {throughput:.0f} frames/s (wall {wall:.2f} s including start-up)")
-        print(f"  frame out -> estimate in: median {np.median(turnaround):.2f} ms, p99 {np.percentile(turnaround, 99):.2f} ms")
+        print(
+            f"  frame out -> estimate in: median {np.median(turnaround):.2f} ms, p99 {np.percentile(turnaround, 99):.2f} ms"
+        )
     sys.stdout.flush()
 
 

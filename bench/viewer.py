@@ -39,8 +39,12 @@ TEMPLATE = EXERCISES / "template.py"
 FIXTURE = REPO / "fixtures" / "kitti00_100f"
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
-    "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
 ]
 WARM_UP_FRAMES = 5
 """Frames at the start of a pass left out of its rate (process start-up, first matches)."""
@@ -67,7 +71,9 @@ def bench_student(work: Path, paced: bool = True) -> tuple[Path, Path]:
     if anchor not in source:
         raise RuntimeError(f"{TEMPLATE} changed: cannot find {anchor.strip()!r} to add the log line")
     source = source.replace(anchor, anchor + LOG_LINE.lstrip("\n"))
-    source = source.replace("import WebGUI\n", f"import WebGUI\n_bench_log = open({str(log)!r}, 'a', buffering=1)\n", 1)
+    source = source.replace(
+        "import WebGUI\n", f"import WebGUI\n_bench_log = open({str(log)!r}, 'a', buffering=1)\n", 1
+    )
     student = work / "bench_student.py"
     student.write_text(source)
     return student, log
@@ -91,7 +97,10 @@ def rate_hz(arrivals: list[float]) -> float:
 def cli(*args: object) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=os.environ.copy(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=os.environ.copy(),
     )
 
 
@@ -145,7 +154,9 @@ def run_with_gui(bag: Path, student: Path, log: Path, frames: int, browser) -> f
         url = None
         deadline = time.monotonic() + 60
         while url is None:
-            match = re.search(r"visual-odom viewer: (http://\S+)", lines.get(timeout=max(deadline - time.monotonic(), 0.1)))
+            match = re.search(
+                r"visual-odom viewer: (http://\S+)", lines.get(timeout=max(deadline - time.monotonic(), 0.1))
+            )
             url = match.group(1) if match else None
         page = browser.new_page(viewport={"width": 1400, "height": 900})
         page.set_default_timeout(120_000)
@@ -159,7 +170,9 @@ def run_with_gui(bag: Path, student: Path, log: Path, frames: int, browser) -> f
         page.close()
         taken = last_pass(log)
         if len(taken) != frames:
-            raise RuntimeError(f"viewer: the student took {len(taken)} of {frames} frames in the watched pass")
+            raise RuntimeError(
+                f"viewer: the student took {len(taken)} of {frames} frames in the watched pass"
+            )
         return rate_hz(taken)
     finally:
         process.terminate()
@@ -171,10 +184,13 @@ def run_with_gui(bag: Path, student: Path, log: Path, frames: int, browser) -> f
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument(
-        "--unpaced", action="store_true",
+        "--unpaced",
+        action="store_true",
         help="drop the template's 50 Hz Frequency.tick(): a student as fast as the bus (more sensitive)",
     )
     args = parser.parse_args()
@@ -192,13 +208,17 @@ def main() -> int:
         for k in range(args.repeats):
             without.append(run_without_gui(bag, student, log, frames))
             with_gui.append(run_with_gui(bag, student, log, frames, browser))
-            print(f"pass {k + 1}: --no-gui {without[-1]:.1f} frames/s, viewer + browser {with_gui[-1]:.1f} frames/s",
-                  flush=True)
+            print(
+                f"pass {k + 1}: --no-gui {without[-1]:.1f} frames/s, viewer + browser {with_gui[-1]:.1f} frames/s",
+                flush=True,
+            )
         browser.close()
     ratio = statistics.median(with_gui) / statistics.median(without)
     verdict = "ok" if ratio >= THRESHOLD else f"UNDER {THRESHOLD}"
-    print(f"lockstep throughput with viewer / without: {ratio:.3f} ({verdict}; medians "
-          f"{statistics.median(with_gui):.1f} / {statistics.median(without):.1f} frames/s)")
+    print(
+        f"lockstep throughput with viewer / without: {ratio:.3f} ({verdict}; medians "
+        f"{statistics.median(with_gui):.1f} / {statistics.median(without):.1f} frames/s)"
+    )
     return 0 if ratio >= THRESHOLD else 1
 
 

@@ -33,9 +33,11 @@ from __future__ import annotations
 
 import shutil
 import sqlite3
+from collections.abc import Callable
 from contextlib import closing
 from io import StringIO
 from pathlib import Path
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -90,7 +92,7 @@ def _read_poses(path: Path) -> np.ndarray:
 
 def _camera_info(p0: np.ndarray, width: int, height: int, stamp_ns: int) -> bytes:
     msg = _CameraInfo(
-        header=header(stamp_ns, topics.CAMERA_FRAME_ID),
+        header=cast(Any, header(stamp_ns, topics.CAMERA_FRAME_ID)),
         height=height,
         width=width,
         distortion_model="plumb_bob",
@@ -109,7 +111,7 @@ def _pose(pose: np.ndarray, stamp_ns: int) -> bytes:
     x, y, z = (float(v) for v in pose[:, 3])
     qx, qy, qz, qw = quat_xyzw_from_rotation(pose[:, :3])
     msg = _PoseStamped(
-        header=header(stamp_ns, topics.WORLD_FRAME_ID),
+        header=cast(Any, header(stamp_ns, topics.WORLD_FRAME_ID)),
         pose=_Pose(position=_Point(x=x, y=y, z=z), orientation=_Quaternion(x=qx, y=qy, z=qz, w=qw)),
     )
     return bytes(TYPESTORE.serialize_cdr(msg, topics.GT_POSE.type_name))
@@ -176,8 +178,14 @@ def _rewrite_as_humble(bag: Path) -> None:
         )
 
 
-def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = None) -> Path:
-    """Convert a KITTI odometry sequence (its first ``frames`` frames, if given) into a bag.
+def kitti_to_bag(
+    seq_dir: str | Path,
+    out_bag: str | Path,
+    frames: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Convert a KITTI odometry sequence (its first ``frames`` frames, if given) into a bag;
+    ``progress(done, total)`` is called after each frame.
 
     Returns the bag folder ``out_bag``, which must not exist yet; on an error nothing is left
     behind. ``frames`` beyond the sequence's length converts the whole sequence.
@@ -190,7 +198,7 @@ def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = 
     images, times, poses, p0 = _read_sequence(seq)
     count = len(images) if frames is None else min(frames, len(images))
     try:
-        _write_bag(out, images[:count], times[:count], poses[:count], p0)
+        _write_bag(out, images[:count], times[:count], poses[:count], p0, progress=progress)
         _rewrite_as_humble(out)
     except (WriterError, OSError, sqlite3.Error) as err:
         shutil.rmtree(out, ignore_errors=True)
@@ -201,7 +209,15 @@ def kitti_to_bag(seq_dir: str | Path, out_bag: str | Path, frames: int | None = 
     return out
 
 
-def _write_bag(out: Path, images: list[Path], times: np.ndarray, poses: np.ndarray, p0: np.ndarray) -> None:
+def _write_bag(
+    out: Path,
+    images: list[Path],
+    times: np.ndarray,
+    poses: np.ndarray,
+    p0: np.ndarray,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
     with Writer(out, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
 
         def connect(topic: topics.Topic, offered: QoSProfile) -> Connection:
@@ -215,10 +231,12 @@ def _write_bag(out: Path, images: list[Path], times: np.ndarray, poses: np.ndarr
         info_conn = connect(topics.KITTI_CAMERA_INFO, topics.RELIABLE_10)
         image_conn = connect(topics.KITTI_IMAGE, topics.RELIABLE_10)
         pose_conn = connect(topics.GT_POSE, topics.BEST_EFFORT_10)
-        for png, t, pose in zip(images, times, poses, strict=True):
+        for done, (png, t, pose) in enumerate(zip(images, times, poses, strict=True), 1):
             stamp_ns = round(float(t) * 1e9)
             image = _read_png(png)
             height, width = image.shape
             writer.write(info_conn, stamp_ns, _camera_info(p0, width, height, stamp_ns))
             writer.write(image_conn, stamp_ns, encode_image(image, stamp_ns, topics.CAMERA_FRAME_ID))
             writer.write(pose_conn, stamp_ns, _pose(pose, stamp_ns))
+            if progress is not None:
+                progress(done, len(images))

@@ -23,8 +23,12 @@ class OdometryNode(Node):
         super().__init__("student_odometry")
         self.camera_matrix = None
         self.create_subscription(Image, topics.IMAGE_RAW.name, self.on_image, topics.IMAGE_RAW.qos)
-        self.create_subscription(CameraInfo, topics.CAMERA_INFO.name, self.on_camera_info, topics.CAMERA_INFO.qos)
-        self.point_pub = self.create_publisher(PointStamped, topics.ESTIMATED_POINT.name, topics.ESTIMATED_POINT.qos)
+        self.create_subscription(
+            CameraInfo, topics.CAMERA_INFO.name, self.on_camera_info, topics.CAMERA_INFO.qos
+        )
+        self.point_pub = self.create_publisher(
+            PointStamped, topics.ESTIMATED_POINT.name, topics.ESTIMATED_POINT.qos
+        )
         self.debug_pub = self.create_publisher(Image, topics.IMAGE_DEBUG.name, topics.IMAGE_DEBUG.qos)
 
     def on_camera_info(self, msg: CameraInfo) -> None:

@@ -28,6 +28,7 @@ from ..bus.images import encode_image
 from ..bus.messages import point_to_stamped, pose_to_stamped
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..errors import StudentCodeError
+from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import STALL_S, SourceStatus, StudentStatus, describe_student
@@ -71,20 +72,8 @@ def camera_info_message(intrinsics: CameraIntrinsics) -> CameraInfo:
     msg.d = [0.0] * 5
     msg.k = [float(v) for v in intrinsics.matrix.reshape(-1)]
     msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    msg.p = [
-        intrinsics.fx,
-        0.0,
-        intrinsics.cx,
-        0.0,
-        0.0,
-        intrinsics.fy,
-        intrinsics.cy,
-        0.0,
-        0.0,
-        0.0,
-        1.0,
-        0.0,
-    ]
+    fx, fy, cx, cy = intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
+    msg.p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     return msg
 
 
@@ -144,7 +133,7 @@ class Runtime:
         self._image_pub = topics.IMAGE_RAW.publisher(self.node)
         self._frame_number_pub = topics.FRAME_NUMBER.publisher(self.node)
         self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node)
-        topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
+        self._estimate_sub = topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
         topics.ESTIMATED_POSE.subscription(self.node, self._on_estimated_pose)
         topics.PROCESSING_TIME.subscription(
             self.node, lambda msg: self.recorder.add_processing_time(msg.data)
@@ -168,6 +157,7 @@ class Runtime:
             if student_path
             else None
         )
+        self._set_student_lockstep(lockstep)
         self._watcher = (
             FileWatcher(student_path, self._student_file_changed) if student_path and reload else None
         )
@@ -198,6 +188,41 @@ class Runtime:
         student started now reads the new camera, not the latched one of the last source)."""
         if self._holds and not self._pass_started.wait(timeout=PASS_START_WAIT_S):
             log.warning("%s gave no first frame within %.0f s", self.playback.source.name, PASS_START_WAIT_S)
+
+    def _set_student_lockstep(self, on: bool) -> None:
+        """What the student's next start is told of lockstep: the topics we write, which its HAL
+        matches before it makes its writers (hal.py), so its estimate writer says it is ready."""
+        if self.student is None:
+            return
+        written = [
+            topics.IMAGE_RAW.name,
+            topics.CAMERA_INFO.name,
+            topics.FRAME_NUMBER.name,
+            *self._passthrough,
+        ]
+        if on:
+            self.student.env[LOCKSTEP_ENV] = ",".join(written)
+        else:
+            self.student.env.pop(LOCKSTEP_ENV, None)
+
+    def _settle(self, token: int) -> None:
+        """Our writers have matched the new readers; give the readers the same moment to match our
+        writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
+        In lockstep the HAL tells us when: its estimate writer appears once its readers matched
+        ours (hal.py). That handshake took 74–87 ms in place of the 1 s settle, which was 1.0 s of
+        a 5.6 s eval of 300 frames (bench/eval.py)."""
+        settled = time.monotonic() + DISCOVERY_SETTLE_S
+        while self.playback.lockstep and time.monotonic() < settled and self._hold_token == token:
+            if self._hal_writer_matched():
+                return
+            time.sleep(0.005)  # rclpy offers no event for a matched publisher
+        time.sleep(max(0.0, settled - time.monotonic()))
+
+    def _hal_writer_matched(self) -> bool:
+        """A HAL's estimate writer is in the graph and our reader has matched it."""
+        writers = self.node.get_publishers_info_by_topic(topics.ESTIMATED_POINT.name)
+        matched: int = self._estimate_sub.get_publisher_count()
+        return any(w.node_name == HAL_NODE_NAME for w in writers) and matched >= len(writers)
 
     # --- holding frame 0 until someone listens
     def _input_readers(self) -> set[tuple[int, ...]]:
@@ -260,9 +285,7 @@ class Runtime:
                 self._end_hold(token)
                 return
             time.sleep(0.02)  # rclpy offers no event for a new subscriber
-        # Our writers have matched the new readers; give the readers the same moment to match our
-        # writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
-        time.sleep(DISCOVERY_SETTLE_S)
+        self._settle(token)
         self._end_hold(token)
 
     def _end_hold(self, token: int | None) -> None:
@@ -524,6 +547,7 @@ class Runtime:
     def set_lockstep(self, on: bool) -> None:
         """Lockstep on or off, as a new run from frame 0 (so the run compares with ``eval``)."""
         self.playback.set_lockstep(on)
+        self._set_student_lockstep(on)
         words = "on: every frame waits for its estimate" if on else "off: frames come at the source rate"
         self._say(f"lockstep {words}")
         self.run_from_start()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -13,6 +14,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from .. import cpp
 from ..errors import StudentCodeError
 from .controls import StudentState, StudentStatus
 from .student_main import EXIT_REPORT_ENV, RUNTIME_PID_ENV
@@ -20,11 +22,21 @@ from .student_main import EXIT_REPORT_ENV, RUNTIME_PID_ENV
 _STOP_GRACE_S = 5.0
 
 
-def check_student_file(path: str | Path) -> Path:
-    """The student's file, resolved, once it exists and compiles; else one clear error."""
+def check_student_file(path: str | Path, *, build_cpp: bool = True) -> Path:
+    """The student's file, resolved, once it exists and compiles; else one clear error.
+
+    A C++ file is compiled (or found in the build cache) unless ``build_cpp`` is false: with the
+    viewer, its compiler errors go to the console when the runtime starts it, and the runtime serves on.
+    """
     path = Path(path).resolve()
     if not path.is_file():
-        raise StudentCodeError(f"student file {path} does not exist; give the path of your exercise .py file")
+        raise StudentCodeError(
+            f"student file {path} does not exist; give the path of your exercise .py or .cpp file"
+        )
+    if cpp.is_cpp(path):
+        if build_cpp:
+            cpp.build_student(path)
+        return path
     try:
         compile(path.read_bytes(), str(path), "exec")
     except SyntaxError as err:
@@ -43,13 +55,18 @@ class StudentProcess:
         on_line: Callable[[str], None],
         on_exit: Callable[[StudentStatus], None] | None = None,
         args: tuple[str, ...] = (),
+        env: dict[str, str] | None = None,
     ) -> None:
         self.path = path
         self.args = args
         """Command-line arguments the file sees in ``sys.argv[1:]``."""
+        self.env = dict(env or {})
+        """Set in its environment on top of ours (which it inherits)."""
         self._on_line = on_line
         self._on_exit = on_exit
         self._process: subprocess.Popen[str] | None = None
+        self._build_failed = False
+        """The last start found a C++ file that does not compile (its errors went to the console)."""
         self._lock = threading.Lock()
         self._stopped_by_us: set[int] = set()
         """PIDs of the runs we stopped: their exit is no crash."""
@@ -66,19 +83,32 @@ class StudentProcess:
         """Start a run of the file as it is on disk now; ``StudentCodeError`` (and the state
         "could not start") when it is missing or does not compile."""
         with self._lock:
-            try:
-                check_student_file(self.path)
-            except StudentCodeError as err:
-                self._start_error = str(err).split("; ")[0]  # what is wrong; the caller says what to do
-                self._process = None
-                raise
             self._start_error = None
             self.exited_at = None
+            if cpp.is_cpp(self.path):
+                command = self._build_cpp()
+                if command is None:
+                    return
+            else:
+                try:
+                    check_student_file(self.path)
+                except StudentCodeError as err:
+                    self._start_error = str(err).split("; ")[0]  # what is wrong; the caller says what to do
+                    self._process = None
+                    raise
+                module = "visual_odom.runtime.student_main"
+                command = [sys.executable, "-u", "-m", module, str(self.path), *self.args]
             self._runs += 1
             report = self._report = self._reports / f"run{self._runs}.txt"
             self._process = subprocess.Popen(
-                [sys.executable, "-u", "-m", "visual_odom.runtime.student_main", str(self.path), *self.args],
+                command,
                 cwd=self.path.parent,
+                env={
+                    **os.environ,
+                    **self.env,
+                    RUNTIME_PID_ENV: str(os.getpid()),
+                    EXIT_REPORT_ENV: str(report),
+                },
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
@@ -86,11 +116,29 @@ class StudentProcess:
                 errors="replace",  # a stray non-UTF-8 byte must not stop the console
                 bufsize=1,
                 start_new_session=True,  # its own process group: stopped as a whole, no orphans
-                env={**os.environ, RUNTIME_PID_ENV: str(os.getpid()), EXIT_REPORT_ENV: str(report)},
             )
-            threading.Thread(
+            pump = threading.Thread(
                 target=self._pump, args=(self._process,), name="student-output", daemon=True
-            ).start()
+            )
+            pump.start()
+
+    def _build_cpp(self) -> list[str] | None:
+        """Compile the C++ file (or take it from the cache); None when it does not compile."""
+        self._build_failed = False
+        try:
+            build = cpp.build_student(self.path, self._on_line)
+        except StudentCodeError as err:
+            self._on_line(f"visual-odom: {err}")
+            self._build_failed = True
+            self._start_error = str(err).split("; ")[0]
+            self._process = None
+            self.exited_at = time.monotonic()
+            if self._on_exit is not None:
+                self._on_exit(self.status())
+            return None
+        if build.cached:
+            self._on_line(f"visual-odom: {self.path.name} unchanged: using its cached build")
+        return [str(build.executable), *self.args]
 
     def _pump(self, process: subprocess.Popen[str]) -> None:
         assert process.stdout is not None
@@ -132,7 +180,7 @@ class StudentProcess:
     def status(self) -> StudentStatus:
         process, path = self._process, str(self.path)
         if process is None:
-            if self._start_error is not None:
+            if self._start_error is not None:  # a SyntaxError, or a C++ file that does not build
                 return StudentStatus("could not start", None, path, self._start_error)
             return StudentStatus("none", None, path)
         code = process.poll()
@@ -154,7 +202,5 @@ class StudentProcess:
 
 
 def _signal_group(process: subprocess.Popen[str], signum: int) -> None:
-    try:
+    with contextlib.suppress(ProcessLookupError):
         os.killpg(process.pid, signum)
-    except ProcessLookupError:
-        pass
