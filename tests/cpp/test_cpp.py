@@ -327,7 +327,7 @@ def test_with_the_viewer_a_compile_error_goes_to_the_console_and_the_runtime_ser
     try:
         runtime.start()
         assert any(re.search(r"exercise\.cpp:3:\d+: error", line) for line in lines), lines
-        assert runtime.student_status().state == "crashed"
+        assert runtime.student_status().state == "could not start"  # issue 8: a build error is no crash
         assert wait_until(lambda: runtime.source_status().frame_index > 2)  # the source plays on
         student.write_text((EXERCISES / "template.cpp").read_text())  # fixed, then restarted from the page
         runtime.restart_student()

@@ -33,7 +33,7 @@ def session(tmp_path: Path) -> Iterator[tuple[Cli, str, Path]]:
         assert cli.stop() in (0, 130, -15), "".join(cli.output)
 
 
-def test_a_compile_error_shows_in_the_page_and_the_fixed_file_restarts(
+def test_a_compile_error_shows_in_the_page_and_saving_the_fixed_file_runs_it(
     browser: Browser, session: tuple[Cli, str, Path], tmp_path: Path
 ) -> None:
     cli, url, student = session
@@ -46,11 +46,10 @@ def test_a_compile_error_shows_in_the_page_and_the_fixed_file_restarts(
         page.get_by_role("tab", name="Console").click()
         expect(page.get_by_text(re.compile(r"exercise\.cpp:3:\d+: error"))).to_be_visible(timeout=TIMEOUT_MS)
         page.get_by_role("tab", name="Status").click()
-        expect(page.get_by_text(re.compile(r"Student code crashed"))).to_be_visible(timeout=TIMEOUT_MS)
-        student.write_text((EXERCISES / "template.cpp").read_text())
-        page.get_by_role("tab", name="Controls").click()
-        page.get_by_role("button", name="Restart student").click()
-        page.get_by_role("tab", name="Status").click()
+        expect(page.get_by_text(re.compile(r"Student code could not start"))).to_be_visible(
+            timeout=TIMEOUT_MS
+        )
+        student.write_text((EXERCISES / "template.cpp").read_text())  # saved fixed: a new run (issue 8)
         expect(page.get_by_text("Student code running")).to_be_visible(timeout=TIMEOUT_MS)
         expect(page.get_by_text(re.compile(r"Estimates \d+\.\d Hz"))).to_be_visible(timeout=TIMEOUT_MS)
         page.screenshot(path=str(tmp_path / "page.png"))
