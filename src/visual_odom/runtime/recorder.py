@@ -14,8 +14,10 @@ from ..types import StampedPose
 class Recorder:
     """Collects estimates and ground truth, both keyed by the stamp of the frame they belong to."""
 
-    def __init__(self) -> None:
+    def __init__(self, ros_domain_id: int | None = None) -> None:
         self._lock = threading.Lock()
+        self.ros_domain_id = ros_domain_id
+        """The ROS_DOMAIN_ID the run used (``run.json`` says it)."""
         self._clear()
 
     def _clear(self) -> None:
@@ -35,6 +37,8 @@ class Recorder:
         """Frames that lockstep let go without an estimate (the timeout ran out)."""
         self.estimates: dict[int, StampedPose] = {}
         self.ground_truth: dict[int, StampedPose] = {}
+        self.estimates_refused = 0
+        """Estimates whose stamp is of no frame published in this pass."""
         self._started = time.monotonic()
         self._pass_stamps: list[int] = []
         """Stamps of the frames of the current pass, in the order they went out."""
@@ -75,8 +79,14 @@ class Recorder:
         with self._lock:
             return stamp_ns in self.estimated_at
 
-    def add_estimate(self, position: StampedPose) -> None:
+    def add_estimate(self, position: StampedPose) -> bool:
+        """Keep an estimate of a frame published (or whose ground truth was) in this pass; False
+        (and nothing kept) for any other stamp: another runtime's frame, or one from before a restart."""
         with self._lock:
+            # a frame's truth goes out just before the frame: a node that answers the truth may be first
+            if position.stamp_ns not in self.published_at and position.stamp_ns not in self.ground_truth:
+                self.estimates_refused += 1
+                return False
             now = time.monotonic()
             self.estimates[position.stamp_ns] = position
             self.estimated_at.setdefault(position.stamp_ns, now)
@@ -84,6 +94,7 @@ class Recorder:
             index = self._pass_index.get(position.stamp_ns)
             if index is not None and index > self._newest_answered:
                 self._newest_answered = index
+            return True
 
     def reset(self) -> None:
         """Forget everything: the source started over."""
@@ -144,7 +155,9 @@ class Recorder:
                 "frames_skipped": skipped,
                 "frames_with_ground_truth": len(self.ground_truth),
                 "lockstep_timeouts": self.lockstep_timeouts,
+                "estimates_refused": self.estimates_refused,
                 "duration_s": round(time.monotonic() - self._started, 3),
+                "ros_domain_id": self.ros_domain_id,
             }
 
     def write(self, out_dir: Path) -> None:
@@ -155,4 +168,9 @@ class Recorder:
             truth = [self.ground_truth[s] for s in sorted(self.ground_truth) if s in self.estimates]
         write_tum(out_dir / "estimated.tum", estimates)
         write_tum(out_dir / "groundtruth.tum", truth)
+        self.write_summary(out_dir)
+
+    def write_summary(self, out_dir: Path) -> None:
+        """``run.json`` alone (``eval --out`` writes its trajectories itself)."""
+        out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "run.json").write_text(json.dumps(self.summary(), indent=2) + "\n")

@@ -25,14 +25,14 @@ from std_msgs.msg import Int64MultiArray
 from ..bus import topics
 from ..bus.dds import configure_middleware
 from ..bus.images import encode_image
-from ..bus.messages import point_to_stamped, pose_to_stamped
+from ..bus.messages import FiniteMessages
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..errors import StudentCodeError
 from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import STALL_S, SourceStatus, StudentStatus, describe_student
-from .playback import Playback
+from .playback import GateClosed, Playback
 from .recorder import Recorder
 from .reload import FileWatcher
 from .student import StudentProcess
@@ -46,6 +46,16 @@ IN_FLIGHT_S = 1.0
 STALL_CHECK_S = 0.5
 PASS_START_WAIT_S = 10.0
 """Longest wait for a pass's first frame (a bag or video gives it in milliseconds)."""
+PEER_DISCOVERY_S = 1.0
+"""How long ``other_runtimes`` listens for another runtime on the domain. Measured here, three
+probes of a running ``serve``: in the graph after 0.0, 0.0 and 2.4 s; a runtime on this host is
+caught at once by its lock (``claim_domain``), so this wait is for those on other hosts."""
+GIVE_UP_TIMEOUTS = 3
+"""Lockstep gives up after this many frame timeouts in a row with no estimate at all."""
+
+
+class LockstepGaveUp(GateClosed):
+    """The solution answered none of several frames in a row: waiting on would take hours."""
 
 
 def resolve_intrinsics(
@@ -100,17 +110,22 @@ class Runtime:
         wait_for_listener: bool = True,
         hold_timeout_s: float | None = SUBSCRIBER_WAIT_S,
         reload: bool = False,
+        give_up: bool = False,
     ) -> None:
         """``wait_for_listener``: hold frame 0 until a node (the student's, or any with no
         student) subscribes to the input, or ``resume`` (Play); ``hold_timeout_s``: then play
-        anyway (None: wait for Play). ``reload``: a saved change to the student's file is a new run."""
+        anyway (None: wait for Play). ``reload``: a saved change to the student's file is a new run.
+        ``give_up``: in lockstep, end the input with ``LockstepGaveUp`` once the solution has
+        let ``GIVE_UP_TIMEOUTS`` frames in a row time out (batch runs; a viewer waits on)."""
         configure_middleware()
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("visual_odom_runtime", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.recorder = Recorder()
+        self.recorder = Recorder(ros_domain_id=self.context.get_domain_id())
+        self._give_up = give_up
+        self._timeouts_in_a_row = 0
         self._calib = calib
         self._bridge = bridge
         self._lockstep_timeout_s = lockstep_timeout_s
@@ -130,9 +145,12 @@ class Runtime:
         self._pass_started = threading.Event()
         """Set when the walk has read a new pass's first frame and announced its camera."""
         self._run_started_at = time.monotonic()
-        self._image_pub = topics.IMAGE_RAW.publisher(self.node)
-        self._frame_number_pub = topics.FRAME_NUMBER.publisher(self.node)
-        self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node)
+        # `play` (no bridge) offers no frames of its own: a runtime beside it sees no rival.
+        self._image_pub = topics.IMAGE_RAW.publisher(self.node) if bridge else None
+        self._frame_number_pub = topics.FRAME_NUMBER.publisher(self.node) if bridge else None
+        self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node) if bridge else None
+        self._points = FiniteMessages(self.node, topics.ESTIMATED_POINT.name, log)
+        self._poses = FiniteMessages(self.node, topics.ESTIMATED_POSE.name, log)
         self._estimate_sub = topics.ESTIMATED_POINT.subscription(self.node, self._on_estimate)
         topics.ESTIMATED_POSE.subscription(self.node, self._on_estimated_pose)
         topics.PROCESSING_TIME.subscription(
@@ -166,10 +184,31 @@ class Runtime:
         self._stall_watch = threading.Thread(target=self._watch_for_stalls, name="stall-watch", daemon=True)
 
     # --- life cycle
+    def other_runtimes(self, listen_s: float = PEER_DISCOVERY_S) -> list[str]:
+        """Nodes of other runtimes on our domain: those publishing frames on
+        ``/visual_odom/image_raw`` (each runtime takes every estimate there and each student
+        every runtime's frames, so two on one domain corrupt each other's results)."""
+        self._spin_thread_start()
+        own = (self.node.get_name(), self.node.get_namespace())
+        deadline = time.monotonic() + listen_s
+        while True:
+            others = sorted(
+                f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                for info in self.node.get_publishers_info_by_topic(topics.IMAGE_RAW.name)
+                if (info.node_name, info.node_namespace) != own
+            )
+            if others or time.monotonic() >= deadline:
+                return others
+            time.sleep(0.05)  # rclpy offers no event for a new publisher in the graph
+
+    def _spin_thread_start(self) -> None:
+        if not self._spin_thread.is_alive() and self._spin_thread.ident is None:
+            self._spin_thread.start()
+
     def start(self) -> None:
         """Serve the bus; announce the camera, start the student, play once someone listens.
         ``StudentCodeError`` if the student's file cannot start."""
-        self._spin_thread.start()
+        self._spin_thread_start()
         self.playback.start()
         self._await_pass_start()
         if self._bridge:
@@ -243,7 +282,10 @@ class Runtime:
     def _listens(self, known: set[tuple[int, ...]]) -> bool:
         """A reader we did not know of (a new student's; with no student of ours, any) subscribes
         to an input topic, and our publisher has matched every reader the graph shows there."""
-        publishers = {topics.IMAGE_RAW.name: self._image_pub, **self._passthrough}
+        publishers = {
+            **({topics.IMAGE_RAW.name: self._image_pub} if self._image_pub else {}),
+            **self._passthrough,
+        }
         for name, publisher in publishers.items():
             new = [r for r in self._foreign_readers(name) if tuple(r.endpoint_gid) not in known]
             readers = self.node.get_subscriptions_info_by_topic(name)
@@ -314,15 +356,25 @@ class Runtime:
             stalled = status.no_estimate_s is not None
 
     def close(self) -> None:
+        """Stop everything. The playback thread ends before any source closes under it (a bag's
+        sqlite connection closed while that thread reads it aborted the process); only a live
+        source, which blocks that thread while it waits for frames, is closed first."""
         self._closing.set()
         if self._watcher is not None:
             self._watcher.stop()
-        self.playback.stop(join=False)
-        for source in self._sources.values():  # unblocks a live source waiting for frames
-            source.close()
-        self.playback.stop()
         with self._hold_lock:
             self._hold_token += 1
+        self.playback.stop(join=False)
+        for source in self._sources.values():
+            if source.kind == "live":
+                source.close()
+        self.playback.stop()
+        if self.playback.running:
+            log.warning("playback did not stop in time; leaving its source open")
+        else:
+            for source in self._sources.values():
+                if source.kind != "live":
+                    source.close()
         if self.student is not None:
             self.student.close()
         self.executor.shutdown(timeout_sec=2)
@@ -346,7 +398,7 @@ class Runtime:
             self._passthrough[name].publish(raw)  # type: ignore[attr-defined]
         if item.ground_truth is not None:
             self.recorder.add_ground_truth(item.ground_truth)
-        if item.frame is not None and self._bridge:
+        if item.frame is not None and self._image_pub is not None and self._frame_number_pub is not None:
             frame = item.frame
             self.recorder.add_frame(frame.stamp_ns, frame.number)
             self._frame_number_pub.publish(Int64MultiArray(data=[frame.stamp_ns, frame.number]))
@@ -366,25 +418,41 @@ class Runtime:
             self._intrinsics = intrinsics
             msg = camera_info_message(intrinsics)
             msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(first.stamp_ns)
+            assert self._camera_info_pub is not None  # frames go out, so it exists
             self._camera_info_pub.publish(msg)
 
     def _on_estimate(self, msg: object) -> None:
-        self.recorder.add_estimate(point_to_stamped(msg))
+        estimate = self._points.point(msg)
+        if estimate is None or not self.recorder.add_estimate(estimate):
+            return
         with self._estimate_arrived:
             self._estimate_arrived.notify_all()
 
     def _on_estimated_pose(self, msg: object) -> None:
-        self.recorder.add_orientation(pose_to_stamped(msg))
+        pose = self._poses.pose(msg)
+        if pose is not None:
+            self.recorder.add_orientation(pose)
 
     def _wait_for_estimate(self, frame: Frame) -> None:
         """Lockstep: hold the next frame until the student estimated this one (or timeout)."""
-        if self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s) == "timeout":
-            self.recorder.lockstep_timeouts += 1
-            log.warning(
-                "lockstep: no estimate for frame %d within %.0f s; going on",
-                frame.number,
-                self._lockstep_timeout_s,
+        outcome = self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s)
+        if outcome != "timeout":
+            self._timeouts_in_a_row = 0 if outcome == "arrived" else self._timeouts_in_a_row
+            return
+        self.recorder.lockstep_timeouts += 1
+        self._timeouts_in_a_row += 1
+        if self._give_up and self._timeouts_in_a_row >= GIVE_UP_TIMEOUTS:
+            waited = self._timeouts_in_a_row * self._lockstep_timeout_s
+            raise LockstepGaveUp(
+                f"no estimate on {topics.ESTIMATED_POINT.name} for {self._timeouts_in_a_row} frames in a row "
+                f"({waited:.0f} s, up to frame {frame.number}); giving up: make your code call "
+                "WebGUI.showEstimatedPoint (or publish a PointStamped stamped like the frame) for every frame"
             )
+        log.warning(
+            "lockstep: no estimate for frame %d within %.0f s; going on",
+            frame.number,
+            self._lockstep_timeout_s,
+        )
 
     def wait_for_estimate_of_last_frame(self, timeout_s: float) -> None:
         if self.recorder.last_frame_stamp is not None:
@@ -406,6 +474,10 @@ class Runtime:
                 # woken by each estimate; the short bound notices a student that has gone
                 self._estimate_arrived.wait(timeout=min(remaining, 0.1))
         return "arrived"
+
+    def student_gone(self) -> bool:
+        """Our student process has ended (and its last messages have had time to arrive)."""
+        return self.student is not None and not self._student_may_answer()
 
     def _student_may_answer(self) -> bool:
         """Our student process runs (or has just exited: its last messages may be in flight);

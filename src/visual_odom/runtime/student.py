@@ -11,8 +11,9 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import IO
 
 from .. import cpp
 from ..errors import StudentCodeError
@@ -20,6 +21,9 @@ from .controls import StudentState, StudentStatus
 from .student_main import EXIT_REPORT_ENV, RUNTIME_PID_ENV
 
 _STOP_GRACE_S = 5.0
+MAX_LINE_CHARS = 2000
+"""A longer line of the student's output is cut here and ends with "…": a print without
+newlines at 5 MB/s grew the runtime by 250 MB (and the page by as much) before this."""
 
 
 def check_student_file(path: str | Path, *, build_cpp: bool = True) -> Path:
@@ -44,6 +48,23 @@ def check_student_file(path: str | Path, *, build_cpp: bool = True) -> Path:
             f"{path.name}:{err.lineno}: SyntaxError: {err.msg}; fix the file and run again"
         ) from err
     return path
+
+
+def bounded_lines(stream: IO[str], limit: int = MAX_LINE_CHARS) -> Iterator[str]:
+    """The stream's lines without their newline, each cut to ``limit`` characters plus "…";
+    never more than ``limit + 1`` characters in memory, however long a line is."""
+    cutting = False
+    while chunk := stream.readline(limit + 1):
+        ended = chunk.endswith("\n")
+        if cutting:  # the rest of a line already shown
+            cutting = not ended
+            continue
+        text = chunk[:-1] if ended else chunk
+        if len(text) > limit:
+            yield text[:limit] + "…"
+            cutting = not ended
+        else:
+            yield text
 
 
 class StudentProcess:
@@ -142,8 +163,8 @@ class StudentProcess:
 
     def _pump(self, process: subprocess.Popen[str]) -> None:
         assert process.stdout is not None
-        for line in process.stdout:
-            self._on_line(line.rstrip("\n"))
+        for line in bounded_lines(process.stdout):
+            self._on_line(line)
         process.wait()
         if process is not self._process:  # an earlier run, replaced by a restart
             return
