@@ -36,7 +36,7 @@ from .evaluation.solutions import resolve_solutions, solution_options
 from .odometer import PROG, OdometerNode, parameter_overrides_from
 from .progress import Progress
 from .runtime.playback import check_rate
-from .runtime.runtime import LOCKSTEP_TIMEOUT_S, LockstepGaveUp, Runtime
+from .runtime.runtime import LOCKSTEP_TIMEOUT_S, SUBSCRIBER_WAIT_S, LockstepGaveUp, Runtime
 from .runtime.student import check_student_file
 from .sources import FrameSource, open_source
 
@@ -160,7 +160,7 @@ def play(bag: Path, rate: float = 1.0, loop: bool = False, start_s: float = 0.0)
     """Publish a bag's topics live with their recorded QoS, like ``ros2 bag play``."""
     check_rate(rate)
     source = open_source(bag=bag, start_s=start_s)
-    runtime = Runtime(source, rate=rate, loop=loop, bridge=False)
+    runtime = Runtime(source, rate=rate, loop=loop, bridge=False, wait_for_listener=False)
     log.info("playing %s at rate %g%s; Ctrl-C stops", bag, rate, ", looping" if loop else "")
     return _serve_until_done(runtime, keep_serving=False)
 
@@ -175,9 +175,13 @@ def run(
     gui: bool = True,
     host: str = "127.0.0.1",
     port: int = 8080,
+    reload: bool = True,
+    wait: bool = True,
 ) -> int:
     """Run the student's file (or nothing: ``serve``) against the chosen input.
 
+    ``reload``: each saved change to the file is a new run from frame 0. ``wait``: frame 0
+    waits until the student (with no student: any node) subscribes, or Play in the viewer.
     Refuses to start beside another runtime on the same ``ROS_DOMAIN_ID``. Headless, it ends
     when the input ends or the student's process does; a headless lockstep run in which some
     frames got no estimate exits 1 and says how many."""
@@ -198,6 +202,9 @@ def run(
         lockstep=lockstep,
         student_path=student_path,
         student_args=student_args,
+        wait_for_listener=wait,
+        hold_timeout_s=None if gui else SUBSCRIBER_WAIT_S,
+        reload=reload,
         give_up=lockstep and not gui,
     )
     try:
@@ -231,11 +238,24 @@ def run(
             summary["frames_with_estimate"],
             f"; wrote {out}" if out is not None else "",
         )
-    if student_path is not None and runtime.student_status().state == "crashed":
+        if student_path is not None:
+            log.info("%s", skipped_words(summary["frames_skipped"], summary["frames_published"]))  # type: ignore[arg-type]
+    if student_path is not None and runtime.student_status().state in ("crashed", "could not start"):
         return 1
     if code == 0 and lockstep and not gui and student_path is not None:
         _check_complete(summary, runtime.source_status().frame_count)
     return code
+
+
+def skipped_words(skipped: int, published: int) -> str:
+    """How many frames the student never saw, and what to do about it."""
+    if skipped == 0:
+        return "the student skipped no frame"
+    percent = 100.0 * skipped / max(published, 1)
+    return (
+        f"the student skipped {skipped} of {published} frames ({percent:.0f} %): it was busy when they came; "
+        "--lockstep hands over every frame"
+    )
 
 
 def _check_complete(summary: dict[str, object], frame_count: int | None) -> None:

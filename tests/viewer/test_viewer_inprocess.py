@@ -28,6 +28,7 @@ from visual_odom.errors import VideoError
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
 from visual_odom.types import ns_to_stamp
 from visual_odom.viewer import Viewer
+from visual_odom.viewer._viewer import NO_DEBUG_IMAGE
 
 SEC = 1_000_000_000
 T0 = 1_700_000_000 * SEC
@@ -77,6 +78,16 @@ class FakeControls:
 
     def restart_source(self) -> None:
         self._record("restart_source")
+
+    def run_from_start(self) -> None:
+        with self.lock:
+            self.source = self.source._replace(run=self.source.run + 1, frame_index=0)
+        self._record("run_from_start")
+
+    def set_lockstep(self, on: bool) -> None:
+        with self.lock:
+            self.source = self.source._replace(lockstep=on)
+        self._record("set_lockstep", on)
 
     def set_playback_rate(self, rate: float) -> None:
         self._record("set_playback_rate", rate)
@@ -259,6 +270,55 @@ def test_a_source_that_starts_again_starts_the_trajectories_again(
     assert float(viewer.errors().raw.max()) == 0.0
 
 
+def test_a_new_run_keeps_the_last_estimate_faded_with_its_ate_until_cleared(
+    bus: Bus, under_test: ViewerUnderTest
+) -> None:
+    viewer, controls = under_test.viewer, under_test.controls
+    viewer.clear_past_runs()
+    truth = kitti_truth(20)
+    publish_run(bus, viewer, truth, 0.5 * truth, start_ns=T0 + 200 * SEC)
+    run = controls.source_status().run
+    controls.run_from_start()  # what Run, a save or Lockstep does in the runtime
+    wait_for(lambda: viewer.page_state().past_runs_drawn == [run], what="the last run drawn faded")
+    wait_for(lambda: viewer.trajectory_counts() == (0, 0), what="empty trajectories for the new run")
+    ate = float(np.sqrt(np.mean(np.sum((0.5 * truth) ** 2, axis=1))))
+    wait_for(
+        lambda: (
+            f"run {run}: ATE {ate:.3f} m · aligned 0.000 m · 20 frames" in viewer.page_state().past_runs_text
+        )
+    )
+    assert viewer.page_state().image_notes["debug"] == NO_DEBUG_IMAGE
+    publish_run(bus, viewer, truth, truth, start_ns=T0 + 200 * SEC)
+    controls.run_from_start()
+    wait_for(lambda: viewer.page_state().past_runs_drawn == [run + 1, run], what="two runs, newest first")
+    viewer.clear_past_runs()  # the page's Clear previous runs
+    wait_for(lambda: viewer.page_state().past_runs_drawn == [], what="no previous run drawn")
+    assert viewer.page_state().past_runs_text == "" or wait_until(
+        lambda: viewer.page_state().past_runs_text == ""
+    )
+
+
+def test_the_debug_image_greys_once_the_student_is_gone(bus: Bus, under_test: ViewerUnderTest) -> None:
+    viewer, controls = under_test.viewer, under_test.controls
+    shown, _ = viewer.frames_shown()["debug"]
+    bus.publish_image(T0, np.full((376, 1241, 3), 200, dtype=np.uint8), debug=True)
+    wait_for(lambda: viewer.frames_shown()["debug"][0] > shown, what="a debug image shown")
+    assert viewer.page_state().image_notes["debug"] is None  # live
+    with controls.lock:
+        controls.student = StudentStatus(
+            "crashed", 1, "/tmp/exercise.py", "ZeroDivisionError: x (exercise.py:3)"
+        )
+    try:
+        wait_for(lambda: viewer.page_state().image_notes["debug"] == "stale: from before your code crashed")
+        assert (
+            "crashed (exit code 1): ZeroDivisionError: x (exercise.py:3)"
+            in viewer.page_state().student_banner_html
+        )
+    finally:
+        with controls.lock:
+            controls.student = StudentStatus("running", None, "/tmp/exercise.py")
+
+
 def test_image_panels_show_the_newest_frame_at_a_bounded_rate(bus: Bus, under_test: ViewerUnderTest) -> None:
     viewer = under_test.viewer
     shown_before, _ = viewer.frames_shown()["input"]
@@ -329,7 +389,7 @@ def test_the_page_shows_status_and_console(page, under_test: ViewerUnderTest) ->
     expect(page.get_by_text("Student code running")).to_be_visible()
     with under_test.controls.lock:
         under_test.controls.student = StudentStatus("crashed", 1, "/tmp/exercise.py")
-    expect(page.get_by_text("crashed (code 1)")).to_be_visible(timeout=10_000)
+    expect(page.get_by_text("crashed (exit code 1)").first).to_be_visible(timeout=10_000)
     under_test.controls.print("Traceback (most recent call last):")
     under_test.controls.print('  File "exercise.py", line 3, in <module>')
     open_tab(page, "Console")
@@ -361,10 +421,14 @@ def test_controls_reach_the_runtime(page, under_test: ViewerUnderTest) -> None: 
     open_tab(page, "Controls")
     page.get_by_role("button", name="Pause").click()
     controls.wait_for_call("pause")
-    page.get_by_role("button", name="Restart", exact=True).click()
+    page.get_by_role("button", name="Run from start").click()
+    controls.wait_for_call("run_from_start")
+    page.get_by_role("button", name="Rewind source only").click()
     controls.wait_for_call("restart_source")
-    page.get_by_role("button", name="Restart student").click()
+    page.get_by_role("button", name="Restart student only").click()
     controls.wait_for_call("restart_student")
+    page.get_by_role("checkbox", name="Lockstep").click()
+    assert controls.wait_for_call("set_lockstep") is True
     page.get_by_text("Loop", exact=True).click()
     assert controls.wait_for_call("set_loop") is True
 

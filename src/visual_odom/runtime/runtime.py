@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import importlib
 import logging
-import signal
 import threading
 import time
 from collections.abc import Callable
@@ -19,19 +18,23 @@ from typing import Literal
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.topic_endpoint_info import TopicEndpointInfo
 from sensor_msgs.msg import CameraInfo
+from std_msgs.msg import Int64MultiArray
 
 from ..bus import topics
 from ..bus.dds import configure_middleware
 from ..bus.images import encode_image
 from ..bus.messages import FiniteMessages
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
+from ..errors import StudentCodeError
 from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
-from .controls import SourceStatus, StudentStatus
+from .controls import STALL_S, SourceStatus, StudentStatus, describe_student
 from .playback import GateClosed, Playback
 from .recorder import Recorder
+from .reload import FileWatcher
 from .student import StudentProcess
 
 log = logging.getLogger("visual_odom")
@@ -40,6 +43,9 @@ LOCKSTEP_TIMEOUT_S = 10.0
 SUBSCRIBER_WAIT_S = 30.0
 DISCOVERY_SETTLE_S = 1.0
 IN_FLIGHT_S = 1.0
+STALL_CHECK_S = 0.5
+PASS_START_WAIT_S = 10.0
+"""Longest wait for a pass's first frame (a bag or video gives it in milliseconds)."""
 PEER_DISCOVERY_S = 1.0
 """How long ``other_runtimes`` listens for another runtime on the domain. Measured here, three
 probes of a running ``serve``: in the graph after 0.0, 0.0 and 2.4 s; a runtime on this host is
@@ -101,9 +107,15 @@ class Runtime:
         student_path: Path | None = None,
         student_args: tuple[str, ...] = (),
         lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S,
+        wait_for_listener: bool = True,
+        hold_timeout_s: float | None = SUBSCRIBER_WAIT_S,
+        reload: bool = False,
         give_up: bool = False,
     ) -> None:
-        """``give_up``: in lockstep, end the input with ``LockstepGaveUp`` once the solution has
+        """``wait_for_listener``: hold frame 0 until a node (the student's, or any with no
+        student) subscribes to the input, or ``resume`` (Play); ``hold_timeout_s``: then play
+        anyway (None: wait for Play). ``reload``: a saved change to the student's file is a new run.
+        ``give_up``: in lockstep, end the input with ``LockstepGaveUp`` once the solution has
         let ``GIVE_UP_TIMEOUTS`` frames in a row time out (batch runs; a viewer waits on)."""
         configure_middleware()
         self.context = Context()
@@ -117,14 +129,25 @@ class Runtime:
         self._calib = calib
         self._bridge = bridge
         self._lockstep_timeout_s = lockstep_timeout_s
-        self._lockstep = lockstep
         self._console_listeners: list[Callable[[str], None]] = []
         self._sources: dict[str, FrameSource] = {}
         self._passthrough: dict[str, object] = {}
         self._estimate_arrived = threading.Condition()
         self._intrinsics: CameraIntrinsics | None = None
+        self._wait_for_listener = wait_for_listener
+        self._hold_timeout_s = hold_timeout_s
+        self._run = 1
+        self._run_lock = threading.RLock()
+        """One run change at a time (Run button, a source switch, a reload, lockstep)."""
+        self._hold_lock = threading.Lock()
+        self._hold_token = 0
+        self._waiting_for: str | None = None
+        self._pass_started = threading.Event()
+        """Set when the walk has read a new pass's first frame and announced its camera."""
+        self._run_started_at = time.monotonic()
         # `play` (no bridge) offers no frames of its own: a runtime beside it sees no rival.
         self._image_pub = topics.IMAGE_RAW.publisher(self.node) if bridge else None
+        self._frame_number_pub = topics.FRAME_NUMBER.publisher(self.node) if bridge else None
         self._camera_info_pub = topics.CAMERA_INFO.publisher(self.node) if bridge else None
         self._points = FiniteMessages(self.node, topics.ESTIMATED_POINT.name, log)
         self._poses = FiniteMessages(self.node, topics.ESTIMATED_POSE.name, log)
@@ -136,17 +159,29 @@ class Runtime:
         if source is None:
             source = open_source(live=True, node=self.node)
         self._add_source(source)
+        self._holds = source.kind != "live"  # live frames come when others send them: nothing to hold
         self.playback = Playback(
-            source, self._emit, rate=rate, loop=loop, gate=self._wait_for_estimate if lockstep else None
+            source,
+            self._emit,
+            rate=rate,
+            loop=loop,
+            gate=self._wait_for_estimate,
+            lockstep=lockstep,
+            held=self._holds,
+            on_pass_start=self._pass_start,
         )
-        written = [topics.IMAGE_RAW.name, topics.CAMERA_INFO.name, *self._passthrough]
-        student_env = {LOCKSTEP_ENV: ",".join(written)} if lockstep else {}
         self.student = (
-            StudentProcess(student_path, self._console_line, self._student_exited, student_args, student_env)
+            StudentProcess(student_path, self._console_line, self._student_exited, student_args)
             if student_path
             else None
         )
+        self._set_student_lockstep(lockstep)
+        self._watcher = (
+            FileWatcher(student_path, self._student_file_changed) if student_path and reload else None
+        )
         self._spin_thread = threading.Thread(target=self.executor.spin, name="runtime-executor", daemon=True)
+        self._closing = threading.Event()
+        self._stall_watch = threading.Thread(target=self._watch_for_stalls, name="stall-watch", daemon=True)
 
     # --- life cycle
     def other_runtimes(self, listen_s: float = PEER_DISCOVERY_S) -> list[str]:
@@ -171,30 +206,55 @@ class Runtime:
             self._spin_thread.start()
 
     def start(self) -> None:
+        """Serve the bus; announce the camera, start the student, play once someone listens.
+        ``StudentCodeError`` if the student's file cannot start."""
         self._spin_thread_start()
+        self.playback.start()
+        self._await_pass_start()
+        if self._bridge:
+            self._say(f"run {self._run}: {self._describe_input(started=False)}")
+        known = self._input_readers()
         if self.student is not None:
             self.student.start()
-            self._wait_for_frame_subscriber()
-        self.playback.start()
+        self._hold_for_listener(known)
+        if self._watcher is not None:
+            self._watcher.start()
+        if self.student is not None:
+            self._stall_watch.start()
 
-    def _wait_for_frame_subscriber(self) -> None:
-        """Hold the first frame until the student's process listens (or gave up), so none is lost."""
-        deadline = time.monotonic() + SUBSCRIBER_WAIT_S
-        while not self._student_listens() and self._student_may_answer():
-            if time.monotonic() > deadline:
-                log.warning("student code subscribes to none of the input topics; playing anyway")
-                return
-            time.sleep(0.02)  # rclpy offers no event for a new subscriber
-        # Our writers have matched the student's readers; give the readers the same moment to
-        # match our writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
-        # In lockstep the HAL tells us when: its estimate writer appears once its readers matched
-        # ours (hal.py). That handshake took 74–87 ms in place of the 1 s settle, which was
-        # 1.0 s of a 5.6 s eval of 300 frames (bench/eval.py).
+    def _await_pass_start(self) -> None:
+        """Until the walk has read the new pass's first frame and announced its camera (so a
+        student started now reads the new camera, not the latched one of the last source)."""
+        if self._holds and not self._pass_started.wait(timeout=PASS_START_WAIT_S):
+            log.warning("%s gave no first frame within %.0f s", self.playback.source.name, PASS_START_WAIT_S)
+
+    def _set_student_lockstep(self, on: bool) -> None:
+        """What the student's next start is told of lockstep: the topics we write, which its HAL
+        matches before it makes its writers (hal.py), so its estimate writer says it is ready."""
+        if self.student is None:
+            return
+        written = [
+            topics.IMAGE_RAW.name,
+            topics.CAMERA_INFO.name,
+            topics.FRAME_NUMBER.name,
+            *self._passthrough,
+        ]
+        if on:
+            self.student.env[LOCKSTEP_ENV] = ",".join(written)
+        else:
+            self.student.env.pop(LOCKSTEP_ENV, None)
+
+    def _settle(self, token: int) -> None:
+        """Our writers have matched the new readers; give the readers the same moment to match our
+        writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
+        In lockstep the HAL tells us when: its estimate writer appears once its readers matched
+        ours (hal.py). That handshake took 74–87 ms in place of the 1 s settle, which was 1.0 s of
+        a 5.6 s eval of 300 frames (bench/eval.py)."""
         settled = time.monotonic() + DISCOVERY_SETTLE_S
-        while self._lockstep and time.monotonic() < settled:
+        while self.playback.lockstep and time.monotonic() < settled and self._hold_token == token:
             if self._hal_writer_matched():
                 return
-            time.sleep(0.005)
+            time.sleep(0.005)  # rclpy offers no event for a matched publisher
         time.sleep(max(0.0, settled - time.monotonic()))
 
     def _hal_writer_matched(self) -> bool:
@@ -203,25 +263,107 @@ class Runtime:
         matched: int = self._estimate_sub.get_publisher_count()
         return any(w.node_name == HAL_NODE_NAME for w in writers) and matched >= len(writers)
 
-    def _student_listens(self) -> bool:
-        """Some other node (not ours: the viewer shares it) subscribes to an input topic, and
-        our publisher has matched every subscriber the graph shows there."""
+    # --- holding frame 0 until someone listens
+    def _input_readers(self) -> set[tuple[int, ...]]:
+        """GIDs of the readers on our input topics that are not our own node's (the viewer's)."""
+        gids: set[tuple[int, ...]] = set()
+        for name in (topics.IMAGE_RAW.name, *self._passthrough):
+            gids.update(tuple(r.endpoint_gid) for r in self._foreign_readers(name))
+        return gids
+
+    def _foreign_readers(self, name: str) -> list[TopicEndpointInfo]:
+        ours = (self.node.get_name(), self.node.get_namespace())
+        return [
+            r
+            for r in self.node.get_subscriptions_info_by_topic(name)
+            if (r.node_name, r.node_namespace) != ours
+        ]
+
+    def _listens(self, known: set[tuple[int, ...]]) -> bool:
+        """A reader we did not know of (a new student's; with no student of ours, any) subscribes
+        to an input topic, and our publisher has matched every reader the graph shows there."""
         publishers = {
             **({topics.IMAGE_RAW.name: self._image_pub} if self._image_pub else {}),
             **self._passthrough,
         }
         for name, publisher in publishers.items():
+            new = [r for r in self._foreign_readers(name) if tuple(r.endpoint_gid) not in known]
             readers = self.node.get_subscriptions_info_by_topic(name)
-            ours = (self.node.get_name(), self.node.get_namespace())
-            foreign = [r for r in readers if (r.node_name, r.node_namespace) != ours]
-            if foreign and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
+            if new and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
                 return True
         return False
+
+    def _listener_words(self) -> str:
+        topic = topics.IMAGE_RAW.name
+        if self.student is not None:
+            return f"{self.student.path.name} to subscribe to {topic}"
+        return f"a node to subscribe to {topic} (start yours now)"
+
+    def _hold_for_listener(self, known: set[tuple[int, ...]]) -> None:
+        """Hold the source at frame 0 until someone listens, then play (Play cuts it short).
+        Held, nothing goes out: not frame 0's ground truth either, which a late node would miss."""
+        if not self._holds:
+            return
+        if not self._wait_for_listener:
+            self._end_hold(None)
+            return
+        with self._hold_lock:
+            self._hold_token += 1
+            token = self._hold_token
+            self._waiting_for = self._listener_words()
+        self.playback.hold()
+        threading.Thread(target=self._hold, args=(token, known), name="hold-frame-0", daemon=True).start()
+
+    def _hold(self, token: int, known: set[tuple[int, ...]]) -> None:
+        if self.student is None and self._listens(set()):
+            self._end_hold(token)  # nodes already listen: no discovery to wait for
+            return
+        deadline = None if self._hold_timeout_s is None else time.monotonic() + self._hold_timeout_s
+        while not self._listens(known):
+            if self._hold_token != token:
+                return
+            if deadline is not None and (time.monotonic() > deadline or not self._student_may_answer()):
+                log.warning("nobody subscribes to the input topics; playing anyway")
+                self._end_hold(token)
+                return
+            time.sleep(0.02)  # rclpy offers no event for a new subscriber
+        self._settle(token)
+        self._end_hold(token)
+
+    def _end_hold(self, token: int | None) -> None:
+        """Play, unless a later hold (or a Pause) replaced hold ``token`` (None: any hold)."""
+        with self._hold_lock:
+            if token is not None and token != self._hold_token:
+                return
+            self._hold_token += 1
+            self._waiting_for = None
+        self.playback.resume()
+        self.playback.release()
+
+    def _watch_for_stalls(self) -> None:
+        """Say in the terminal (and the console) when the student's loop stops answering frames,
+        and when it answers again: the words the page shows."""
+        stalled = False
+        while not self._closing.wait(STALL_CHECK_S):
+            status = self.student_status()
+            if status.no_estimate_s is not None and not stalled:
+                name = Path(status.path or "").name
+                self._say(
+                    f"student code {name} {describe_student(status)}: frames keep coming", logging.WARNING
+                )
+            elif stalled and status.no_estimate_s is None and status.state == "running":
+                self._say(f"student code {Path(status.path or '').name} estimates again")
+            stalled = status.no_estimate_s is not None
 
     def close(self) -> None:
         """Stop everything. The playback thread ends before any source closes under it (a bag's
         sqlite connection closed while that thread reads it aborted the process); only a live
         source, which blocks that thread while it waits for frames, is closed first."""
+        self._closing.set()
+        if self._watcher is not None:
+            self._watcher.stop()
+        with self._hold_lock:
+            self._hold_token += 1
         self.playback.stop(join=False)
         for source in self._sources.values():
             if source.kind == "live":
@@ -234,7 +376,7 @@ class Runtime:
                 if source.kind != "live":
                     source.close()
         if self.student is not None:
-            self.student.stop()
+            self.student.close()
         self.executor.shutdown(timeout_sec=2)
         if self._spin_thread.is_alive():
             self._spin_thread.join(timeout=2)  # it checks the context once more on its way out
@@ -256,15 +398,20 @@ class Runtime:
             self._passthrough[name].publish(raw)  # type: ignore[attr-defined]
         if item.ground_truth is not None:
             self.recorder.add_ground_truth(item.ground_truth)
-        if item.frame is not None and self._image_pub is not None:
-            if item.frame.number == 0:
-                self._publish_intrinsics(item.frame)
-            self.recorder.add_frame(item.frame.stamp_ns)
+        if item.frame is not None and self._image_pub is not None and self._frame_number_pub is not None:
             frame = item.frame
+            self.recorder.add_frame(frame.stamp_ns, frame.number)
+            self._frame_number_pub.publish(Int64MultiArray(data=[frame.stamp_ns, frame.number]))
             self._image_pub.publish(encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID))
 
-    def _publish_intrinsics(self, first: Frame) -> None:
-        intrinsics = resolve_intrinsics(self.playback.source, self._calib, first)
+    def _pass_start(self, source: FrameSource, first: Frame) -> None:
+        """The walk read a pass's first frame (playback thread): announce the camera first."""
+        if self._bridge:
+            self._publish_intrinsics(source, first)
+        self._pass_started.set()
+
+    def _publish_intrinsics(self, source: FrameSource, first: Frame) -> None:
+        intrinsics = resolve_intrinsics(source, self._calib, first)
         if intrinsics.width == 0:
             intrinsics = intrinsics._replace(width=first.image.shape[1], height=first.image.shape[0])
         if intrinsics != self._intrinsics:
@@ -346,22 +493,32 @@ class Runtime:
         for listener in list(self._console_listeners):
             listener(line)
 
-    def _student_exited(self, code: int) -> None:
-        with self._estimate_arrived:
-            self._estimate_arrived.notify_all()
-        if code == 0:
-            message = f"student code {self.student.path.name} exited"  # type: ignore[union-attr]
-        else:
-            how = f"exit code {code}" if code > 0 else _signal_name(-code)  # a C++ crash: SIGSEGV
-            name = self.student.path.name  # type: ignore[union-attr]
-            message = f"student code {name} crashed ({how}); the runtime keeps serving"
-        log.log(logging.WARNING if code else logging.INFO, message)
+    def _say(self, message: str, level: int = logging.INFO) -> None:
+        """A runtime message, in the terminal (log) and in the page's console, in the same words."""
+        log.log(level, message)
         for listener in list(self._console_listeners):
             listener(f"[visual-odom] {message}")
+
+    def _student_exited(self, status: StudentStatus) -> None:
+        with self._estimate_arrived:
+            self._estimate_arrived.notify_all()
+        name = Path(status.path or "").name
+        words = describe_student(status)
+        if status.state == "crashed":
+            self._say(f"student code {name} {words}; the runtime keeps serving", logging.WARNING)
+        else:
+            self._say(f"student code {name} {words}")
+
+    def _student_file_changed(self) -> None:
+        """Reload on save (watcher thread): a new run of the file as saved."""
+        assert self.student is not None
+        self._say(f"{self.student.path.name} changed: a new run from frame 0")
+        self.run_from_start()
 
     # --- RuntimeControls
     def source_status(self) -> SourceStatus:
         source = self.playback.source
+        skipped, _ = self.recorder.frames_skipped()
         return SourceStatus(
             name=source.name,
             kind=source.kind,
@@ -369,23 +526,89 @@ class Runtime:
             frame_count=source.frame_count,
             rate_hz=self.playback.rate_hz,
             playback_rate=self.playback.rate,
-            paused=self.playback.paused,
+            paused=self.playback.paused or self.playback.held,
             loop=self.playback.loop,
             finished=self.playback.finished.is_set(),
             has_ground_truth=source.has_ground_truth,
+            run=self._run,
+            waiting_for=self._waiting_for,
+            lockstep=self.playback.lockstep,
+            frames_skipped=skipped,
         )
 
     def student_status(self) -> StudentStatus:
-        return self.student.status() if self.student else StudentStatus("none", None, None)
+        if self.student is None:
+            return StudentStatus("none", None, None)
+        status = self.student.status()._replace(reloads_on_save=self._watcher is not None)
+        unanswered = self.recorder.unanswered_since
+        if status.state == "running" and unanswered is not None:
+            now = time.monotonic()
+            if now - unanswered >= STALL_S:
+                since = self.recorder.last_estimate_at or self._run_started_at
+                status = status._replace(no_estimate_s=now - max(since, self._run_started_at))
+        return status
 
     def pause(self) -> None:
+        with self._hold_lock:  # a Pause ends the wait for a listener: it stays paused
+            self._hold_token += 1
+            self._waiting_for = None
         self.playback.pause()
+        self.playback.release()
 
     def resume(self) -> None:
-        self.playback.resume()
+        self._end_hold(None)
 
     def restart_source(self) -> None:
+        """Rewind alone: the student keeps running, with its state."""
         self._start_over()
+        if self.student is not None and self.student.running:
+            self._say(
+                "source rewound to frame 0; your code keeps running with its state, so its estimate "
+                "continues from where it was (Run from the start for a fresh run)"
+            )
+
+    def run_from_start(self, source: FrameSource | None = None) -> None:
+        """A new run: stop the student, rewind (to ``source``, if given), forget what was recorded,
+        announce the camera, start the student as its file is now, play once it listens."""
+        with self._run_lock:
+            if self.student is not None:
+                self.student.stop()
+            self._run += 1
+            self._run_started_at = time.monotonic()
+            self._pass_started.clear()
+            with self._hold_lock:
+                self._hold_token += 1  # a hold of the last run ends here
+            self._start_over(source, held=self._holds)
+            self._await_pass_start()
+            self._say(f"run {self._run}: {self._describe_input()}")
+            known = self._input_readers()
+            if self.student is not None:
+                try:
+                    self.student.start()
+                except StudentCodeError:
+                    self._say_could_not_start()
+            self._hold_for_listener(known)
+
+    def _say_could_not_start(self) -> None:
+        assert self.student is not None
+        advice = (
+            "fix the file and save: it runs again"
+            if self._watcher
+            else "fix the file and press Run from start"
+        )
+        self._say(
+            f"{self.student.path.name} {describe_student(self.student.status())}; {advice}", logging.ERROR
+        )
+
+    def _describe_input(self, started: bool = True) -> str:
+        source = self.playback.source
+        text = f"{source.name} from frame 0"
+        k = self._intrinsics
+        if k is not None:
+            text += f", {k.width}×{k.height}, fx {k.fx:.1f} fy {k.fy:.1f} cx {k.cx:.1f} cy {k.cy:.1f}"
+        if self.student is not None:
+            text += f", {self.student.path.name} started{' again' if started else ''}"
+        return text
 
     def set_playback_rate(self, rate: float) -> None:
         self.playback.set_rate(rate)
@@ -393,18 +616,28 @@ class Runtime:
     def set_loop(self, loop: bool) -> None:
         self.playback.set_loop(loop)
 
+    def set_lockstep(self, on: bool) -> None:
+        """Lockstep on or off, as a new run from frame 0 (so the run compares with ``eval``)."""
+        self.playback.set_lockstep(on)
+        self._set_student_lockstep(on)
+        words = "on: every frame waits for its estimate" if on else "off: frames come at the source rate"
+        self._say(f"lockstep {words}")
+        self.run_from_start()
+
     def available_sources(self) -> list[str]:
         return list(self._sources)
 
     def switch_source(self, name: str) -> None:
-        self._start_over(self._sources[name])
+        """Another source is a new run: the student starts again with its camera and frame size."""
+        self.run_from_start(self._sources[name])
 
-    def _start_over(self, source: FrameSource | None = None) -> None:
+    def _start_over(self, source: FrameSource | None = None, held: bool | None = None) -> None:
         """Play from the start (of ``source``, if given), with nothing recorded and the
         intrinsics sent again."""
         self.recorder.reset()
-        self._intrinsics = None
-        self.playback.restart(source)
+        if source is not None:
+            self._intrinsics = None
+        self.playback.restart(source, held=held)
 
     def use_video(self, path: Path) -> None:
         source = open_source(video=path)
@@ -412,12 +645,25 @@ class Runtime:
         self.switch_source(source.name)
 
     def restart_student(self) -> None:
-        if self.student is not None:
-            self.student.restart()
+        """The student alone starts again, at the source's current frame."""
+        if self.student is None:
+            return
+        self.student.stop()
+        self._run_started_at = time.monotonic()
+        try:
+            self.student.start()
+        except StudentCodeError:
+            self._say_could_not_start()
+            raise
+        self._say(
+            f"{self.student.path.name} started again at frame {self.playback.frames_emitted} of the pass: "
+            "its estimate starts there (Run from the start compares the whole trajectory)"
+        )
 
     def stop_student(self) -> None:
-        if self.student is not None:
+        if self.student is not None and self.student.running:
             self.student.stop()
+            self._say(f"student code {self.student.path.name} stopped by you")
 
     def add_console_listener(self, listener: Callable[[str], None]) -> None:
         self._console_listeners.append(listener)
@@ -429,11 +675,3 @@ def _rclpy_type(msgtype: str) -> type:
     module = importlib.import_module(f"{package}.msg")
     msg_type: type = getattr(module, name)
     return msg_type
-
-
-def _signal_name(signum: int) -> str:
-    """``SIGSEGV`` for 11: how a student process killed by a signal (a C++ crash) is reported."""
-    try:
-        return signal.Signals(signum).name
-    except ValueError:
-        return f"signal {signum}"
