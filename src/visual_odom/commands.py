@@ -36,7 +36,7 @@ from .evaluation.solutions import resolve_solutions, solution_options
 from .odometer import PROG, OdometerNode, parameter_overrides_from
 from .progress import Progress
 from .runtime.playback import check_rate
-from .runtime.runtime import LOCKSTEP_TIMEOUT_S, LockstepGaveUp, Runtime
+from .runtime.runtime import LOCKSTEP_TIMEOUT_S, SUBSCRIBER_WAIT_S, LockstepGaveUp, Runtime
 from .runtime.student import check_student_file
 from .sources import FrameSource, open_source
 
@@ -160,7 +160,7 @@ def play(bag: Path, rate: float = 1.0, loop: bool = False, start_s: float = 0.0)
     """Publish a bag's topics live with their recorded QoS, like ``ros2 bag play``."""
     check_rate(rate)
     source = open_source(bag=bag, start_s=start_s)
-    runtime = Runtime(source, rate=rate, loop=loop, bridge=False)
+    runtime = Runtime(source, rate=rate, loop=loop, bridge=False, wait_for_listener=False)
     log.info("playing %s at rate %g%s; Ctrl-C stops", bag, rate, ", looping" if loop else "")
     return _serve_until_done(runtime, keep_serving=False)
 
@@ -176,9 +176,13 @@ def run(
     host: str = "127.0.0.1",
     port: int = 8080,
     restart_student_each_pass: bool = False,
+    reload: bool = True,
+    wait: bool = True,
 ) -> int:
     """Run the student's file (or nothing: ``serve``) against the chosen input.
 
+    ``reload``: each saved change to the file is a new run from frame 0. ``wait``: frame 0
+    waits until the student (with no student: any node) subscribes, or Play in the viewer.
     Refuses to start beside another runtime on the same ``ROS_DOMAIN_ID``. Headless, it ends
     when the input ends or the student's process does; a headless lockstep run in which some
     frames got no estimate exits 1 and says how many."""
@@ -200,6 +204,9 @@ def run(
         student_path=student_path,
         student_args=student_args,
         restart_student_each_pass=restart_student_each_pass,
+        wait_for_listener=wait,
+        hold_timeout_s=None if gui else SUBSCRIBER_WAIT_S,
+        reload=reload,
         give_up=lockstep and not gui,
     )
     try:
@@ -233,11 +240,24 @@ def run(
             summary["frames_with_estimate"],
             f"; wrote {out}" if out is not None else "",
         )
-    if student_path is not None and runtime.student_status().state == "crashed":
+        if student_path is not None:
+            log.info("%s", skipped_words(summary["frames_skipped"], summary["frames_published"]))  # type: ignore[arg-type]
+    if student_path is not None and runtime.student_status().state in ("crashed", "could not start"):
         return 1
     if code == 0 and lockstep and not gui and student_path is not None:
         _check_complete(summary, runtime.source_status().frame_count)
     return code
+
+
+def skipped_words(skipped: int, published: int) -> str:
+    """How many frames the student never saw, and what to do about it."""
+    if skipped == 0:
+        return "the student skipped no frame"
+    percent = 100.0 * skipped / max(published, 1)
+    return (
+        f"the student skipped {skipped} of {published} frames ({percent:.0f} %): it was busy when they came; "
+        "--lockstep hands over every frame"
+    )
 
 
 def _check_complete(summary: dict[str, object], frame_count: int | None) -> None:
@@ -302,9 +322,12 @@ def evaluate(
 
     It runs on a private ``ROS_DOMAIN_ID`` it picks itself (a free one; ``run.json`` with
     ``--out`` says which), so nothing else on the machine reaches its solution or its estimates.
-    It gives up when the solution answers none of several frames in a row, and exits 1 (after
-    printing the scores) when fewer frames have an estimate than the bag holds."""
+    It gives up when the solution has published nothing by the first frame's timeout, or answers
+    none of 3 frames in a row, and exits 1 (after printing the scores) when fewer frames have an
+    estimate than the bag holds."""
     check_frames(frames)
+    if not (frame_timeout_s > 0 and math.isfinite(frame_timeout_s)):
+        raise VisualOdomError(f"--frame-timeout must be a positive number of seconds, got {frame_timeout_s}")
     student_path = check_student_file(solution)
     options = solution_options(student_path, scale)
     if options.ignored_scale:

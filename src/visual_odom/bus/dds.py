@@ -106,8 +106,11 @@ def _remove_orphans() -> int:
 _PORT_BASE, _DOMAIN_GAIN, _PARTICIPANT_GAIN = 7400, 250, 2
 MAX_DOMAIN_ID = 232
 """The largest domain whose Fast DDS ports fit in 16 bits."""
-PRIVATE_DOMAINS = range(101, MAX_DOMAIN_ID + 1)
-"""Where ``private_domain`` looks (0, the default, and the low ids users pick are left alone)."""
+PRIVATE_DOMAINS = range(1, 102)
+"""Where ``private_domain`` looks: the ids whose ports stay below Linux's ephemeral range (32768
+and up), as ``grade``'s leases do (``evaluation/grade.py``), sharing their lock files."""
+LOCK_DIR = Path(tempfile.gettempdir()) / "visual-odom-domains"
+"""Lock files of the domains held by visual-odom processes (``grade`` uses the same)."""
 _PARTICIPANTS_CHECKED = 4
 
 
@@ -131,11 +134,12 @@ def claim_domain(domain: int, purpose: str) -> bool:
     """Hold this host's lock on ``domain`` for ``purpose`` (``runtime``, ``private``) for the
     rest of the process's life; False when another process holds it. Unlike the ROS graph,
     which can take seconds to show a participant, a lock answers at once."""
-    name = f"visual-odom-{purpose}-domain-{domain}.lock"
+    name = f"{domain}.lock" if purpose == "private" else f"{purpose}-{domain}.lock"
     if name in _held_locks:
         return True
     try:
-        fd = os.open(Path(tempfile.gettempdir()) / name, os.O_RDWR | os.O_CREAT, 0o666)
+        LOCK_DIR.mkdir(exist_ok=True)
+        fd = os.open(LOCK_DIR / name, os.O_RDWR | os.O_CREAT, 0o666)
     except OSError:  # another user's lock file: the graph check still applies
         return True
     try:
@@ -152,11 +156,12 @@ def private_domain() -> int:
 
     A domain counts as free when no participant holds its ports and no other visual-odom
     process holds its lock (two evals starting together would otherwise pick the same)."""
+    own = os.environ.get("ROS_DOMAIN_ID", "0")
     count = len(PRIVATE_DOMAINS)
     first = os.getpid() % count
     for k in range(count):
         domain = PRIVATE_DOMAINS[(first + k) % count]
-        taken = f"visual-odom-private-domain-{domain}.lock" in _held_locks  # ours, for an earlier run
+        taken = f"{domain}.lock" in _held_locks or str(domain) == own  # ours already, or the user's
         if not taken and not domain_in_use(domain) and claim_domain(domain, "private"):
             return domain
     raise VisualOdomError(

@@ -6,7 +6,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import partial
 
 from ..errors import VisualOdomError
@@ -36,19 +36,28 @@ class Playback:
         rate: float = 1.0,
         loop: bool = False,
         gate: Callable[[Frame], None] | None = None,
+        lockstep: bool | None = None,
+        held: bool = False,
+        on_pass_start: Callable[[FrameSource, Frame], None] | None = None,
         before_pass: Callable[[int], None] | None = None,
     ) -> None:
         check_rate(rate)
         self.source = source
         self._emit = emit
         self._gate = gate
-        self._before_pass = before_pass
+        self.lockstep = gate is not None and lockstep is not False
+        """Whether ``gate`` holds each frame's successor (switchable; by default when a gate is given)."""
+        self._on_pass_start = on_pass_start
+        self._before_pass = before_pass  # before the first pass and each a loop starts (not a restart's)
         self.passes = 0
         """Passes started (the first is 1): each restart and each loop starts one."""
         self._step_credit = 0
         self.rate = rate
         self.loop = loop
         self.paused = False
+        self.held = held
+        """Nothing goes out, not even what comes before the next frame: the runtime waits for
+        someone to listen before a pass starts (``release`` ends it)."""
         self.finished = threading.Event()
         self.error: VisualOdomError | None = None
         """Why the last pass ended early (a bag that cannot be read on, say); ``finished`` is set."""
@@ -91,11 +100,23 @@ class Playback:
     def set_loop(self, loop: bool) -> None:
         self._change(loop=loop)
 
-    def restart(self, source: FrameSource | None = None) -> None:
-        """Start over from the beginning, of ``source`` if one is given."""
+    def set_lockstep(self, on: bool) -> None:
+        self._change(lockstep=on and self._gate is not None)
+
+    def hold(self) -> None:
+        self._change(held=True)
+
+    def release(self) -> None:
+        self._change(held=False)
+
+    def restart(self, source: FrameSource | None = None, *, held: bool | None = None) -> None:
+        """Start over from the beginning, of ``source`` if one is given; ``held``: the new pass
+        holds its first item until ``release``."""
         with self._wake:
             if source is not None:
                 self.source = source
+            if held is not None:
+                self.held = held
             self._generation += 1
             self._step_credit = 0
             self.finished.clear()
@@ -126,6 +147,7 @@ class Playback:
 
     # --- the walk
     def _run(self) -> None:
+        looped = True  # the first pass, and each pass a loop (not a restart) starts
         while not self._stopped:
             with self._wake:
                 generation, source = self._generation, self.source
@@ -133,7 +155,7 @@ class Playback:
             self.frames_emitted = 0
             self._last_frame_time = None
             self.passes += 1
-            if self._before_pass is not None:
+            if self._before_pass is not None and looped:
                 self._before_pass(self.passes)
             try:
                 completed = self._walk(source, generation)
@@ -146,6 +168,7 @@ class Playback:
             with self._wake:
                 if self._stopped:
                     return
+                looped = completed and self._generation == generation
                 if completed and (not self.loop or self.error is not None):
                     self.finished.set()
                     # wait for a restart (or a change to loop) instead of ending the thread
@@ -164,8 +187,8 @@ class Playback:
         truth recorded beside a frame goes out with it."""
         pace = _Pace()
         previous: Frame | None = None
-        for item in source.items():
-            if item.frame is not None and previous is not None and self._gate is not None:
+        for item in self._announced(source.items(), source):
+            if item.frame is not None and previous is not None and self._gate is not None and self.lockstep:
                 self._gate(previous)
             if not self._wait_until_due(item, generation, pace):
                 return False
@@ -173,17 +196,34 @@ class Playback:
             if item.frame is not None:
                 self._count_frame()
                 previous = item.frame
-        if previous is not None and self._gate is not None:
+        if previous is not None and self._gate is not None and self.lockstep:
             self._gate(previous)
         return True
 
+    def _announced(self, items: Iterator[SourceItem], source: FrameSource) -> Iterator[SourceItem]:
+        """``items``, read ahead to the pass's first frame, which ``on_pass_start`` sees before any
+        item goes out (so the runtime can announce the camera before anyone sees a frame)."""
+        ahead: list[SourceItem] = []
+        for item in items:
+            ahead.append(item)
+            if item.frame is not None:
+                if self._on_pass_start is not None:
+                    self._on_pass_start(source, item.frame)
+                break
+        yield from ahead
+        yield from items
+
     def _wait_until_due(self, item: SourceItem, generation: int, pace: _Pace) -> bool:
-        """Block while paused or until the item's time has come; False if interrupted."""
-        paced = item.offset_s is not None and self._gate is None
+        """Block while held, paused or until the item's time has come; False if interrupted."""
+        paced = item.offset_s is not None and not self.lockstep
         with self._wake:
             while True:
                 if self._generation != generation:
                     return False
+                if self.held:
+                    self._wake.wait()
+                    pace.anchor = None
+                    continue
                 if self.paused:
                     # Pause holds the next frame: what came with the last one (its ground truth)
                     # still goes out, and a step lets one frame through.

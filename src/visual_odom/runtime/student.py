@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -16,7 +18,7 @@ from typing import IO
 from .. import cpp
 from ..errors import StudentCodeError
 from .controls import StudentState, StudentStatus
-from .student_main import RUNTIME_PID_ENV
+from .student_main import EXIT_REPORT_ENV, RUNTIME_PID_ENV
 
 _STOP_GRACE_S = 5.0
 MAX_LINE_CHARS = 2000
@@ -72,7 +74,7 @@ class StudentProcess:
         self,
         path: Path,
         on_line: Callable[[str], None],
-        on_exit: Callable[[int], None] | None = None,
+        on_exit: Callable[[StudentStatus], None] | None = None,
         args: tuple[str, ...] = (),
         env: dict[str, str] | None = None,
     ) -> None:
@@ -89,24 +91,45 @@ class StudentProcess:
         self._lock = threading.Lock()
         self._stopped_by_us: set[int] = set()
         """PIDs of the runs we stopped: their exit is no crash."""
+        self._start_error: str | None = None
+        """Why the last start failed (the file is missing or does not compile); None after a start."""
+        self._reports = Path(tempfile.mkdtemp(prefix="visual-odom-student-"))
+        """Private folder where each run's crash summary lands (``student_main`` writes it)."""
+        self._runs = 0
+        self._report: Path | None = None
         self.exited_at: float | None = None
         """``time.monotonic()`` of the last exit, while what it published may still be in flight."""
 
     def start(self) -> None:
+        """Start a run of the file as it is on disk now; ``StudentCodeError`` (and the state
+        "could not start") when it is missing or does not compile."""
         with self._lock:
+            self._start_error = None
             self.exited_at = None
             if cpp.is_cpp(self.path):
                 command = self._build_cpp()
                 if command is None:
                     return
             else:
-                check_student_file(self.path)
+                try:
+                    check_student_file(self.path)
+                except StudentCodeError as err:
+                    self._start_error = str(err).split("; ")[0]  # what is wrong; the caller says what to do
+                    self._process = None
+                    raise
                 module = "visual_odom.runtime.student_main"
                 command = [sys.executable, "-u", "-m", module, str(self.path), *self.args]
+            self._runs += 1
+            report = self._report = self._reports / f"run{self._runs}.txt"
             self._process = subprocess.Popen(
                 command,
                 cwd=self.path.parent,
-                env={**os.environ, **self.env, RUNTIME_PID_ENV: str(os.getpid())},
+                env={
+                    **os.environ,
+                    **self.env,
+                    RUNTIME_PID_ENV: str(os.getpid()),
+                    EXIT_REPORT_ENV: str(report),
+                },
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
@@ -128,10 +151,11 @@ class StudentProcess:
         except StudentCodeError as err:
             self._on_line(f"visual-odom: {err}")
             self._build_failed = True
+            self._start_error = str(err).split("; ")[0]
             self._process = None
             self.exited_at = time.monotonic()
             if self._on_exit is not None:
-                self._on_exit(1)
+                self._on_exit(self.status())
             return None
         if build.cached:
             self._on_line(f"visual-odom: {self.path.name} unchanged: using its cached build")
@@ -141,12 +165,12 @@ class StudentProcess:
         assert process.stdout is not None
         for line in bounded_lines(process.stdout):
             self._on_line(line)
-        code = process.wait()
+        process.wait()
         if process is not self._process:  # an earlier run, replaced by a restart
             return
         self.exited_at = time.monotonic()
         if self._on_exit is not None and process.pid not in self._stopped_by_us:
-            self._on_exit(code)
+            self._on_exit(self.status())
 
     def stop(self) -> None:
         with self._lock:
@@ -165,21 +189,37 @@ class StudentProcess:
         self.stop()
         self.start()
 
+    def close(self) -> None:
+        """Stop the run and remove the private folder."""
+        self.stop()
+        shutil.rmtree(self._reports, ignore_errors=True)
+
     @property
     def running(self) -> bool:
         return self._process is not None and self._process.poll() is None
 
     def status(self) -> StudentStatus:
-        process = self._process
+        process, path = self._process, str(self.path)
         if process is None:
-            if self._build_failed:
-                return StudentStatus("crashed", 1, str(self.path))
-            return StudentStatus("none", None, str(self.path))
+            if self._start_error is not None:  # a SyntaxError, or a C++ file that does not build
+                return StudentStatus("could not start", None, path, self._start_error)
+            return StudentStatus("none", None, path)
         code = process.poll()
         if code is None:
-            return StudentStatus("running", None, str(self.path))
-        state: StudentState = "exited" if code == 0 or process.pid in self._stopped_by_us else "crashed"
-        return StudentStatus(state, code, str(self.path))
+            return StudentStatus("running", None, path)
+        if process.pid in self._stopped_by_us:
+            return StudentStatus("stopped", code, path)
+        if code == 0:
+            return StudentStatus("finished", 0, path)
+        state: StudentState = "crashed"
+        return StudentStatus(state, code, path, self._crash_summary())
+
+    def _crash_summary(self) -> str | None:
+        """The one line ``student_main`` left about the crash; None (a signal, an ``exit(3)``)."""
+        try:
+            return (self._report.read_text().strip() or None) if self._report is not None else None
+        except OSError:
+            return None
 
 
 def _signal_group(process: subprocess.Popen[str], signum: int) -> None:

@@ -26,14 +26,14 @@ class LegendEntry(NamedTuple):
 GROUND_TRUTH_COLOR = (30, 170, 60)
 ESTIMATE_COLOR = (220, 40, 40)
 FRAME_MARKER_COLOR = (240, 180, 0)
-PREVIOUS_RUNS_COLOR = (235, 150, 150)
+PREVIOUS_RUNS_COLOR = (236, 140, 140)
 POINTS_COLOR = (90, 140, 230)
 
 ENTRIES: tuple[LegendEntry, ...] = (
     LegendEntry("ground_truth", "Ground truth (frustum: current camera)", GROUND_TRUTH_COLOR, "line"),
     LegendEntry("estimate", "Estimate (dot: current position)", ESTIMATE_COLOR, "line"),
     LegendEntry("frame_marker", "Frame chosen on the timeline", FRAME_MARKER_COLOR, "dot"),
-    LegendEntry("previous_runs", "Previous runs (faded)", PREVIOUS_RUNS_COLOR, "dashed"),
+    LegendEntry("previous_runs", "Previous runs (faded, with their ATE)", PREVIOUS_RUNS_COLOR, "line"),
     LegendEntry("points", "3D points", POINTS_COLOR, "dot"),
 )
 """In the order shown."""

@@ -9,10 +9,12 @@ threads serve the page and run the control handlers.
 Page, top to bottom: Scene (legend, follow, fit all, top view), Images, the status lines, then
 the tabs Timeline (errors, error plot, frame slider, step buttons, hints), Controls and Console.
 
-When trajectories restart: each one by itself when its stamps go back in time (the source
-restarted or looped, or the new source's stamps start earlier); both when the source changes
-(chosen or uploaded in the page, or seen in the runtime's status under a new name); the
-estimate alone when the student code is restarted from the page; both with the Reset button.
+When trajectories restart: both at a new run (the runtime's run number changes: Run from
+start, a reload on save, lockstep switched, a source switch), the estimate then kept faded as a
+previous run with its ATE (the last ``PAST_RUNS_KEPT``, for the same source); each one by itself
+when its stamps go back in time (the source rewound or looped); both when the source changes
+(which also drops the previous runs); the estimate alone when the student code alone is
+restarted from the page; both with the Reset button.
 """
 
 from __future__ import annotations
@@ -37,11 +39,11 @@ from ._controls import MAX_UPLOAD_BYTES, Controls
 from ._frames import FrameStore
 from ._images import JPEG_QUALITY, ImagePanels, placeholder
 from ._legend import ViewPanel
-from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of
+from ._panels import ConsolePanel, Errors, MetricsPanel, Rates, StatusPanel, errors_of, past_run_of
 from ._points import PointsLayer
 from ._scene import GRID_CELL_M, GRID_SECTION_M, TrajectoryScene
 from ._timeline import Timeline
-from ._trajectories import Pairs, TrajectoryStore
+from ._trajectories import Pairs, PastRun, TrajectoryStore
 from ._views import TOP_DIRECTION, fit_camera, fit_distance
 from ._world import similarity_in_display
 
@@ -76,6 +78,13 @@ class CameraView(NamedTuple):
     aspect: float
     reported: float
     """``time.time()`` of the page's last report."""
+
+
+PAST_RUNS_KEPT = 3
+"""Previous runs' estimates kept (faded) to compare with the current one."""
+NO_DEBUG_IMAGE = (
+    "no debug image yet: call WebGUI.showImage(image) in your loop, or publish /webgui/image_debug"
+)
 
 
 class Viewer:
@@ -113,6 +122,11 @@ class Viewer:
         self._has_ground_truth = False
         self._align = False
         self._alignment_shown = False
+        self._source_run: int | None = None
+        """The runtime's run number (``SourceStatus.run``): a new one keeps the last run faded."""
+        self._past_runs: list[PastRun] = []
+        self._past_lock = threading.Lock()
+        self._student_state: str | None = None
         self._stop = threading.Event()
         logging.getLogger("websockets").setLevel(logging.WARNING)  # no line per tab connecting
 
@@ -164,7 +178,7 @@ class Viewer:
             quality = JPEG_QUALITY
             waiting_input = placeholder(f"waiting for {topics.IMAGE_RAW.name}")
             input_image = gui.add_image(waiting_input, label="Input", format="jpeg", jpeg_quality=quality)
-            waiting_debug = placeholder(f"waiting for {topics.IMAGE_DEBUG.name}")
+            waiting_debug = placeholder(NO_DEBUG_IMAGE)
             debug_image = gui.add_image(waiting_debug, label="Debug", format="jpeg", jpeg_quality=quality)
         self._images = ImagePanels({"input": input_image, "debug": debug_image}, self._frames)
         self._status = StatusPanel(gui)
@@ -185,6 +199,7 @@ class Viewer:
                 on_source_changed=self._source_changed_from_page,
                 on_student_restarted=self._student_restarted_from_page,
                 on_reset=self._store.reset,
+                on_clear_past_runs=self.clear_past_runs,
                 on_align=self._set_align,
                 on_play=self._go_live,
                 downloads=self._downloads,
@@ -257,6 +272,7 @@ class Viewer:
     # --- page actions
     def _source_changed_from_page(self) -> None:
         self._store.reset()
+        self.clear_past_runs()  # another sequence: its runs do not compare with these
         source = self._controls.source_status()
         self._source_name = source.name if source is not None else None
 
@@ -372,10 +388,14 @@ class Viewer:
             self._alignment_shown = False
         elif self._align and not self._alignment_shown:
             self._refresh_metrics()
+        with self._past_lock:
+            past = list(self._past_runs)
+        scene.show_past_runs(past)
         gt = self._store.read_ground_truth(scene.ground_truth.next_read_start())
         est = self._store.read_estimate(scene.estimate.next_read_start())
         scene.update(gt, est, self._store.latest_ground_truth_pose())
         self._points.refresh(est.generation, scene.estimate.transform)
+        scene.show_layer("points", self._points.visible)
         size = self._images.size("input")
         if size is not None:
             scene.set_frustum_aspect(size[0] / size[1])
@@ -386,7 +406,12 @@ class Viewer:
         if source is not None:
             if self._source_name is not None and source.name != self._source_name:
                 self._store.reset()
+                self.clear_past_runs()  # another sequence: its runs do not compare with these
             self._source_name = source.name
+            if self._source_run is not None and source.run != self._source_run:
+                self._new_run(self._source_run)
+            self._source_run = source.run
+        self._follow_student_state(student)
         self._source_paused = bool(source and source.paused)
         self._has_ground_truth = bool(source and source.has_ground_truth)
         self._note_run(source)
@@ -453,6 +478,36 @@ class Viewer:
                 camera.position = centre - direction * max(distance, needed)
                 camera.look_at = centre
 
+    def _new_run(self, finished_run: int) -> None:
+        """The runtime started a new run: keep the last one's estimate (faded, with its ATE),
+        then start both trajectories and the debug image afresh."""
+        positions = self._store.read_estimate(0).positions
+        if len(positions) >= 2:
+            pairs = self._store.pairs()
+            past = past_run_of(finished_run, positions, errors_of(pairs, _fit(pairs)))
+            with self._past_lock:
+                self._past_runs = [*self._past_runs, past][-PAST_RUNS_KEPT:]
+        self._store.reset()
+        self._images.show_placeholder("debug", NO_DEBUG_IMAGE)
+
+    def _follow_student_state(self, student: StudentStatus | None) -> None:
+        """Grey the debug image once the student's process is gone: it is not live any more."""
+        state = None if student is None else student.state
+        if state != self._student_state and self._student_state == "running":
+            caption = {
+                "crashed": "stale: from before your code crashed",
+                "stopped": "stale: your code was stopped",
+                "finished": "your code finished: its last debug image",
+                "could not start": "no debug image: your code could not start",
+            }.get(state or "", "stale: your code is not running")
+            self._images.grey_out("debug", caption)
+        self._student_state = state
+
+    def clear_past_runs(self) -> None:
+        """Forget the previous runs' estimates (the page's Clear previous runs)."""
+        with self._past_lock:
+            self._past_runs = []
+
     def _refresh_metrics(self) -> None:
         pairs = self._store.pairs()
         fit = _fit(pairs)
@@ -464,6 +519,8 @@ class Viewer:
             shown = self._viewing
         self._timeline.set_errors(errors.frames, errors.raw, errors.aligned, jumps, shown)
         self._timeline.set_hints(self._hint_lines(jumps))
+        with self._past_lock:
+            self._metrics.show_past_runs(list(self._past_runs))
         if self._align:
             self._scene.set_alignment(
                 None if fit is None else similarity_in_display(fit.scale, fit.rotation, fit.translation)
@@ -537,6 +594,13 @@ class Viewer:
             estimate_drawn_scale=self._scene.estimate.drawn_scale,
             ground_truth_chunks=self._scene.ground_truth.chunk_count,
             image_errors={name: self._images.error(name) for name in ("input", "debug")},
+            source_text=self._status.texts[0],
+            student_text=self._status.texts[1],
+            source_banner_html=self._status.banners_html[0],
+            student_banner_html=self._status.banners_html[1],
+            past_runs_text=self._metrics.past_runs_text,
+            past_runs_drawn=self._scene.past_runs_drawn,
+            image_notes={name: self._images.note(name) for name in ("input", "debug")},
         )
 
     def cameras(self) -> list[CameraView]:
@@ -601,6 +665,20 @@ class PageState(NamedTuple):
     ground_truth_chunks: int
     image_errors: dict[str, str | None]
     """Per image panel (``input``, ``debug``): why its newest image is not shown, if it is not."""
+    source_text: str
+    """The Status tab's source line (markdown)."""
+    student_text: str
+    """The Status tab's student line (markdown): the same words as the terminal."""
+    source_banner_html: str
+    """What the source waits for, or the frames the student skipped ("" when neither)."""
+    student_banner_html: str
+    """The student's crash, failed start, stall or stop, highlighted ("" when none)."""
+    past_runs_text: str
+    """The previous runs with their ATE (markdown; "" with none)."""
+    past_runs_drawn: list[int]
+    """Run numbers of the previous runs drawn faded in the scene, newest first."""
+    image_notes: dict[str, str | None]
+    """Per image panel: what it says instead of a live image (placeholder, stale caption)."""
 
 
 def _window_rate(times: deque[float], now: float) -> float | None:
