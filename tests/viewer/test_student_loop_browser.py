@@ -162,7 +162,7 @@ def test_serve_says_what_frame_0_waits_for_and_play_starts_it(browser, tmp_path:
         page.screenshot(path=str(tmp_path / "serve_waiting.png"))
         tab(page, "Controls")
         page.get_by_role("button", name="Play", exact=True).click()
-        tab(page, "Status")
+        tab(page, "Timeline")
         expect(page.get_by_text(re.compile(r"Frame [1-9]\d* of"))).to_be_visible()
         expect(waiting).to_have_count(0)
     finally:
@@ -174,7 +174,7 @@ def test_a_slow_student_is_told_it_skips_frames_and_lockstep_hands_over_every_on
     page, session, tmp_path: Path
 ) -> None:
     cli, _ = session
-    tab(page, "Status")
+    tab(page, "Timeline")
     warning = page.locator(".visual-odom-warning").filter(has_text="Your code skipped")
     expect(warning).to_be_visible()
     expect(warning).to_contain_text("Turn on Lockstep")
@@ -182,7 +182,7 @@ def test_a_slow_student_is_told_it_skips_frames_and_lockstep_hands_over_every_on
     tab(page, "Controls")
     page.get_by_role("checkbox", name="Lockstep").click()
     cli.wait_for(r"run 2: bag bag from frame 0")
-    tab(page, "Status")
+    tab(page, "Timeline")
     expect(page.get_by_text(re.compile(r"Source bag bag · (playing|finished) \(lockstep"))).to_be_visible()
     expect(page.get_by_text(f"{BAG_FRAMES} frames", exact=False)).to_be_visible(timeout=60_000)
     expect(page.get_by_text(f"Frame {BAG_FRAMES} of {BAG_FRAMES}")).to_be_visible()
@@ -198,7 +198,7 @@ def test_a_save_runs_from_frame_0_and_keeps_the_last_runs_faded_with_their_ate( 
     assert "student.py changed: a new run from frame 0" in cli.wait_for(r"student\.py changed: .*")
     cli.wait_for(r"run 3: bag bag from frame 0, 1241×376")
     cli.wait_for(r"version 2")
-    tab(page, "Status")
+    tab(page, "Timeline")
     expect(page.get_by_text("Previous runs", exact=True)).to_be_visible()
     expect(page.get_by_text(re.compile(r"run 2: ATE \d+\.\d{3} m · aligned"))).to_be_visible()
     expect(page.get_by_text(re.compile(r"run 1: ATE \d+\.\d{3} m"))).to_be_visible()
@@ -218,7 +218,7 @@ def test_a_syntax_error_on_save_says_where_and_the_fix_runs_again(  # type: igno
     save(student_file, broken)
     line = cli.wait_for(r"student\.py could not start: .*")
     assert "student.py:4: SyntaxError" in line
-    tab(page, "Status")
+    tab(page, "Timeline")
     error = page.locator(".visual-odom-error")
     expect(error).to_contain_text("could not start: student.py:4: SyntaxError")
     expect(page.get_by_text(re.compile(r"Source bag bag · waiting at frame 0"))).to_be_visible()
@@ -228,7 +228,7 @@ def test_a_syntax_error_on_save_says_where_and_the_fix_runs_again(  # type: igno
     assert "student.py:4: SyntaxError" in console_text(page)
     save(student_file, student_code(4))
     cli.wait_for(r"version 4")
-    tab(page, "Status")
+    tab(page, "Timeline")
     expect(page.get_by_text("Student code running")).to_be_visible()
     expect(page.locator(".visual-odom-error")).to_have_count(0)
 
@@ -240,7 +240,7 @@ def test_a_crash_is_highlighted_with_its_last_line_and_the_debug_image_greys(  #
     save(student_file, student_code(5, crash_at=5))
     words = cli.wait_for(r"crashed \(exit code 1\): .*")
     assert "ZeroDivisionError: student bug (student.py:12)" in words
-    tab(page, "Status")
+    tab(page, "Timeline")
     expect(page.locator(".visual-odom-error")).to_contain_text(
         "crashed (exit code 1): ZeroDivisionError: student bug (student.py:12)"
     )
@@ -253,7 +253,7 @@ def test_an_upload_mid_run_restarts_the_reference_with_the_new_size(  # type: ig
     cli, _ = session
     save(student_file, REFERENCE.read_text())
     cli.wait_for(r"run \d+: bag bag from frame 0")
-    tab(page, "Status")
+    tab(page, "Timeline")
     expect(page.get_by_text("Student code running")).to_be_visible()
     expect(page.get_by_text(re.compile(r"ATE RMSE \d"))).to_be_visible()
     tab(page, "Controls")
@@ -262,7 +262,7 @@ def test_an_upload_mid_run_restarts_the_reference_with_the_new_size(  # type: ig
     chooser.value.set_files(str(VIDEO_FIXTURE))
     line = cli.wait_for(rf"run \d+: video {VIDEO_FIXTURE.name} from frame 0, .*")
     assert "1240×376" in line and "student.py started again" in line
-    tab(page, "Status")
+    tab(page, "Timeline")
     expect(page.get_by_text("Frame 40 of 40")).to_be_visible(timeout=60_000)
     expect(page.get_by_text("Student code running")).to_be_visible()
     tab(page, "Console")
