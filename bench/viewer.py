@@ -208,10 +208,8 @@ def main() -> int:
         for k in range(args.repeats):
             without.append(run_without_gui(bag, student, log, frames))
             with_gui.append(run_with_gui(bag, student, log, frames, browser))
-            print(
-                f"pass {k + 1}: --no-gui {without[-1]:.1f} frames/s, viewer + browser {with_gui[-1]:.1f} frames/s",
-                flush=True,
-            )
+            rates = f"--no-gui {without[-1]:.1f} frames/s, viewer + browser {with_gui[-1]:.1f} frames/s"
+            print(f"pass {k + 1}: {rates}", flush=True)
         browser.close()
     ratio = statistics.median(with_gui) / statistics.median(without)
     verdict = "ok" if ratio >= THRESHOLD else f"UNDER {THRESHOLD}"
