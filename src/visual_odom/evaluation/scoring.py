@@ -71,7 +71,7 @@ def score(
     for key, compute in computations.items():
         try:
             value = float(compute())
-        except (ValueError, ZeroDivisionError, np.linalg.LinAlgError):
+        except (metrics.MetricUndefined, np.linalg.LinAlgError):  # n/a; a malformed trajectory surfaces
             value = math.nan
         values[key] = None if not math.isfinite(value) else value
     return {key: values[key] for key in METRIC_KEYS}

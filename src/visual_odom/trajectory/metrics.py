@@ -31,6 +31,10 @@ KITTI_STEP_FRAMES = 10
 """The devkit starts a segment every 10 frames."""
 
 
+class MetricUndefined(ValueError):
+    """The trajectories are valid but do not determine this metric (too few or collinear points)."""
+
+
 class Alignment(NamedTuple):
     """``true ≈ scale · rotation · estimated + translation`` (Umeyama, least squares)."""
 
@@ -74,7 +78,7 @@ def _check_pair(estimated: np.ndarray, true: np.ndarray) -> tuple[np.ndarray, np
     if len(est) != len(ref):
         raise ValueError(f"trajectories differ in length ({len(est)} vs {len(ref)}): associate first")
     if len(est) < 3:
-        raise ValueError("trajectories need at least 3 positions to be aligned")
+        raise MetricUndefined("trajectories need at least 3 positions to be aligned")
     return est, ref
 
 
@@ -86,7 +90,7 @@ def umeyama_alignment(estimated: np.ndarray, true: np.ndarray, with_scale: bool)
     covariance = centred_ref.T @ centred_est / len(est)
     u, d, vt = np.linalg.svd(covariance)
     if np.count_nonzero(d > np.finfo(np.float64).eps) < 2:
-        raise ValueError("the estimated positions are (nearly) collinear: they cannot be aligned")
+        raise MetricUndefined("the estimated positions are (nearly) collinear: they cannot be aligned")
     sign = np.eye(3)
     if np.linalg.det(u) * np.linalg.det(vt) < 0.0:
         sign[2, 2] = -1.0
@@ -119,7 +123,10 @@ def path_length_m(trajectory: np.ndarray) -> float:
 
 def scale_ratio(estimated: np.ndarray, true: np.ndarray) -> float:
     """Estimated path length over true path length (1 for a correctly scaled estimate)."""
-    return path_length_m(estimated) / path_length_m(true)
+    true_length = path_length_m(true)
+    if true_length == 0.0:
+        raise MetricUndefined("the true trajectory does not move: no scale ratio")
+    return path_length_m(estimated) / true_length
 
 
 def _inverse_pose(pose: np.ndarray) -> np.ndarray:
