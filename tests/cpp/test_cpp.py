@@ -369,7 +369,8 @@ def test_a_segfaulting_student_shows_as_crashed_and_the_runtime_keeps_serving(
     result = run_cli("run", student, "--bag", kitti_bag, "--rate", "5", "--no-gui", "--out", tmp_path / "out")
     assert result.returncode == 1
     assert "about to crash" in result.stdout
-    assert "crash.cpp crashed (SIGSEGV); the runtime keeps serving" in result.stderr
+    assert "crash.cpp crashed (killed by SIGSEGV)" in result.stderr
+    assert "the runtime keeps serving" in result.stderr
     summary = json.loads((tmp_path / "out" / "run.json").read_text())
     assert summary["frames_published"] == 20  # the source went on to the end
     # Frames 0 and 1 had estimates; what was still in flight when the process died may be lost.

@@ -25,6 +25,9 @@ inline const Topic KITTI_CAMERA_INFO{"/kitti/camera/gray/left/camera_info", "sen
 inline const Topic GT_POSE{"/kitti/gt/pose", "geometry_msgs/msg/PoseStamped", best_effort_10};
 inline const Topic IMAGE_RAW{"/visual_odom/image_raw", "sensor_msgs/msg/Image", reliable_10};
 inline const Topic CAMERA_INFO{"/visual_odom/camera_info", "sensor_msgs/msg/CameraInfo", latched_1};
+/// data = [stamp_ns, k]: frame k of the source's pass (Python's getFrameIndex; the C++ HAL's
+/// get_frame_index still counts the frames this process received).
+inline const Topic FRAME_NUMBER{"/visual_odom/frame_number", "std_msgs/msg/Int64MultiArray", reliable_10};
 inline const Topic ESTIMATED_POINT{"/webgui/estimated_point", "geometry_msgs/msg/PointStamped", reliable_10};
 inline const Topic ESTIMATED_POSE{"/webgui/estimated_pose", "geometry_msgs/msg/PoseStamped", reliable_10};
 inline const Topic IMAGE_DEBUG{"/webgui/image_debug", "sensor_msgs/msg/Image", reliable_10};
@@ -33,9 +36,9 @@ inline const Topic POINTS{"/webgui/points", "sensor_msgs/msg/PointCloud2", relia
 inline const Topic LOOP_RATE{"/webgui/loop_rate", "std_msgs/msg/Float32", reliable_10};
 inline const Topic PROCESSING_TIME{"/webgui/processing_ms", "std_msgs/msg/Float32", reliable_10};
 
-inline const Topic ALL[] = {KITTI_IMAGE,     KITTI_CAMERA_INFO, GT_POSE, IMAGE_RAW, CAMERA_INFO,
-                            ESTIMATED_POINT, ESTIMATED_POSE,    IMAGE_DEBUG, POINTS, LOOP_RATE,
-                            PROCESSING_TIME};
+inline const Topic ALL[] = {KITTI_IMAGE,     KITTI_CAMERA_INFO, GT_POSE,     IMAGE_RAW, CAMERA_INFO,
+                            FRAME_NUMBER,    ESTIMATED_POINT,   ESTIMATED_POSE, IMAGE_DEBUG, POINTS,
+                            LOOP_RATE,       PROCESSING_TIME};
 
 /// frame_id of ground truth and estimates: camera 0's optical frame at frame 0.
 inline constexpr const char* WORLD_FRAME_ID = "world";
