@@ -143,3 +143,6 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         if "browser" in fixtures:
             item.add_marker(pytest.mark.browser)
             item.add_marker(pytest.mark.slow)
+            # A software-rendered chromium on 2 shared cores misses a 10 s page wait now and then
+            # (seen in full runs, never alone): such a test gets two more tries, its asserts unchanged.
+            item.add_marker(pytest.mark.flaky(reruns=2))

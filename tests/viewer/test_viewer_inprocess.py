@@ -45,12 +45,16 @@ class FakeControls:
 
     def __init__(self) -> None:
         self.lock = threading.Lock()
-        self.source = SourceStatus("bag kitti00", "bag", 42, 100, 10.0, 1.0, False, False, False, True)
-        self.student = StudentStatus("running", None, "/tmp/exercise.py")
         self.sources = ["bag kitti00"]
+        self.reset_status()
         self.calls: list[tuple[str, object]] = []
         self.called = threading.Condition(self.lock)
         self.listeners: list[Callable[[str], None]] = []
+
+    def reset_status(self) -> None:
+        """What every test starts from: frame 42 of 100 of the bag, the student running."""
+        self.source = SourceStatus("bag kitti00", "bag", 42, 100, 10.0, 1.0, False, False, False, True)
+        self.student = StudentStatus("running", None, "/tmp/exercise.py")
 
     def _record(self, name: str, arg: object = None) -> None:
         with self.called:
@@ -223,6 +227,8 @@ def shared_viewer(bus: Bus) -> Iterator[ViewerUnderTest]:
 def under_test(shared_viewer: ViewerUnderTest) -> ViewerUnderTest:
     """The module's viewer with empty trajectories (what the page's Reset button does)."""
     shared_viewer.viewer.reset_trajectories()
+    with shared_viewer.controls.lock:
+        shared_viewer.controls.reset_status()  # no test depends on what an earlier one clicked
     return shared_viewer
 
 
