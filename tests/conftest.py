@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import os
+import queue
+import re
+import socket
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
+from typing import IO
 
 import pytest
 
@@ -98,10 +104,70 @@ def stop_cli(process: subprocess.Popen[str]) -> tuple[int, str, str]:
     return process.returncode, out, err
 
 
+class Cli:
+    """``visual-odom ARGS`` in a child process, as a user runs it, on this session's domain; two
+    threads drain its stdout and stderr (a full pipe would block it) into ``output``, and
+    ``wait_for`` reads the lines as they come."""
+
+    URL = re.compile(r"visual-odom viewer: (http://\S+)")
+
+    def __init__(self, *args: object, cwd: Path | None = None) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=os.environ.copy(),
+            cwd=cwd,
+        )
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.output: list[str] = []
+        for stream in (self.process.stdout, self.process.stderr):
+            threading.Thread(target=self._drain, args=(stream,), daemon=True).start()
+
+    def _drain(self, stream: IO[str]) -> None:
+        for line in stream:
+            self.output.append(line)
+            self.lines.put(line)
+
+    def wait_for(self, pattern: str | re.Pattern[str], timeout: float = 60.0) -> str:
+        """What matches ``pattern`` in the first line from now on that has it; an AssertionError
+        with the last lines of output after ``timeout`` seconds."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                line = self.lines.get(timeout=max(deadline - time.monotonic(), 0.01))
+            except queue.Empty:
+                last = "".join(self.output[-40:])
+                raise AssertionError(f"no line matching {pattern!r} in {timeout:.0f} s:\n{last}") from None
+            if match := re.search(pattern, line):
+                return match.group(0)
+
+    def url(self, timeout: float = 60.0) -> str:
+        """The viewer's address, once the command prints it."""
+        match = self.URL.search(self.wait_for(self.URL, timeout))
+        assert match is not None
+        return match.group(1)
+
+    def stop(self) -> int:
+        """SIGTERM, as a service manager would; SIGKILL if it has not exited 30 s later."""
+        self.process.terminate()
+        try:
+            return self.process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            return self.process.wait()
+
+
+def free_port() -> int:
+    """A TCP port nobody on this host listens on right now (for ``--port``)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def wait_until(predicate, timeout: float = 20.0) -> bool:  # type: ignore[no-untyped-def]
     """Poll a condition that no event announces (the ROS graph), up to ``timeout`` seconds."""
-    import time
-
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():

@@ -3,47 +3,17 @@ frame is there when the frame arrives, skipped frames are counted, crashes are d
 
 from __future__ import annotations
 
-import queue
 import re
-import socket
-import subprocess
 import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from conftest import KITTI_FIXTURE, run_cli, start_cli, stop_cli
+from conftest import KITTI_FIXTURE, Cli, free_port, run_cli
 from visual_odom.bagtools import kitti_to_bag
 from visual_odom.bus import topics
 from visual_odom.types import stamp_to_ns
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _lines_of(process: subprocess.Popen[str]) -> queue.Queue[str]:
-    lines: queue.Queue[str] = queue.Queue()
-    for stream in (process.stdout, process.stderr):
-        threading.Thread(target=lambda s=stream: [lines.put(line) for line in s], daemon=True).start()
-    return lines
-
-
-def _wait_for_line(lines: queue.Queue[str], pattern: str, timeout: float = 60.0) -> str:
-    deadline = time.monotonic() + timeout
-    seen = []
-    while time.monotonic() < deadline:
-        try:
-            line = lines.get(timeout=max(deadline - time.monotonic(), 0.01))
-        except queue.Empty:
-            break
-        seen.append(line)
-        if re.search(pattern, line):
-            return line
-    raise AssertionError(f"no line matching {pattern!r} in:\n{''.join(seen)}")
 
 
 @pytest.mark.slow
@@ -58,10 +28,9 @@ def test_a_late_ros2_node_gets_frame_0_and_finds_each_frames_truth_when_it_arriv
     frames = 60
     bag = kitti_to_bag(KITTI_FIXTURE, tmp_path / "bag", frames=frames)
     # at the recorded rate: frame k's truth leads it by a frame period (100 ms)
-    server = start_cli("serve", "--bag", bag, "--port", _free_port())
-    lines = _lines_of(server)
+    server = Cli("serve", "--bag", bag, "--port", free_port())
     try:
-        _wait_for_line(lines, r"run 1: bag bag from frame 0")
+        server.wait_for(r"run 1: bag bag from frame 0")
         time.sleep(3.0)  # the scenario itself: a node started 3 s after serve (no wait for an event)
         truth: set[int] = set()
         received: list[int] = []
@@ -84,7 +53,7 @@ def test_a_late_ros2_node_gets_frame_0_and_finds_each_frames_truth_when_it_arriv
         ros_node.create_subscription(PoseStamped, topics.GT_POSE.name, on_truth, best_effort)
         assert done.wait(timeout=60), f"{len(received)} of {frames} frames"
     finally:
-        code, _, _ = stop_cli(server)
+        code = server.stop()
     assert received[0] == 0  # frame 0 (KITTI's first stamp is 0 s): nothing went out before we listened
     assert received == sorted(received) and len(set(received)) == frames
     missing = [k for k, ok in enumerate(found) if not ok]
@@ -121,12 +90,11 @@ def test_a_slow_student_headless_is_told_how_many_frames_it_skipped(kitti_bag: P
 
 @pytest.mark.slow
 def test_serve_with_no_wait_plays_at_once(kitti_bag: Path, tmp_path: Path) -> None:
-    server = start_cli("serve", "--bag", kitti_bag, "--rate", "4", "--no-wait", "--port", _free_port())
-    lines = _lines_of(server)
+    server = Cli("serve", "--bag", kitti_bag, "--rate", "4", "--no-wait", "--port", free_port())
     try:
-        _wait_for_line(lines, r"end of input: bag kitti00_20f", timeout=60)  # nobody listened
+        server.wait_for(r"end of input: bag kitti00_20f", timeout=60)  # nobody listened
     finally:
-        stop_cli(server)
+        server.stop()
 
 
 STUCK = """
@@ -147,12 +115,9 @@ while True:
 def test_a_stuck_loop_reads_running_no_estimate_for_n_s(kitti_bag: Path, tmp_path: Path) -> None:
     student = tmp_path / "stuck.py"
     student.write_text(STUCK)
-    runner = start_cli("run", student, "--bag", kitti_bag, "--loop", "--no-gui")
-    lines = _lines_of(runner)
+    runner = Cli("run", student, "--bag", kitti_bag, "--loop", "--no-gui")
     try:
-        line = _wait_for_line(
-            lines, r"student code stuck\.py running, no estimate for \d+ s: frames keep coming"
-        )
+        line = runner.wait_for(r"student code stuck\.py running, no estimate for \d+ s: frames keep coming")
     finally:
-        stop_cli(runner)
+        runner.stop()
     assert int(re.search(r"for (\d+) s", line).group(1)) >= 3  # type: ignore[union-attr]

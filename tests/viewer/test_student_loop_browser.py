@@ -11,20 +11,14 @@ of another size. Each test saves screenshots in its tmp folder.
 from __future__ import annotations
 
 import os
-import queue
 import re
-import socket
-import subprocess
-import sys
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from playwright.sync_api import expect
 
-from conftest import KITTI_FIXTURE, VIDEO_FIXTURE
+from conftest import KITTI_FIXTURE, VIDEO_FIXTURE, Cli, free_port
 from visual_odom.bagtools import kitti_to_bag
 from visual_odom.bundled import REFERENCE
 
@@ -51,55 +45,6 @@ while True:
 def student_code(version: int, delay: float = 0.0, scale: float = 1.0, crash_at: int | None = None) -> str:
     crash = "" if crash_at is None else f'if last == {crash_at}: raise ZeroDivisionError("student bug")'
     return STUDENT.format(version=version, delay=delay, scale=scale, crash=crash)
-
-
-class Cli:
-    """``visual-odom run`` in a child process; its output (stdout and stderr) is kept."""
-
-    def __init__(self, *args: object) -> None:
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=os.environ.copy(),
-        )
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.output: list[str] = []
-        for stream in (self.process.stdout, self.process.stderr):
-            threading.Thread(target=self._drain, args=(stream,), daemon=True).start()
-
-    def _drain(self, stream) -> None:  # type: ignore[no-untyped-def]
-        for line in stream:
-            self.output.append(line)
-            self.lines.put(line)
-
-    def wait_for(self, pattern: str, timeout: float = 60.0) -> str:
-        """The first line from now on that matches ``pattern``."""
-        deadline = time.monotonic() + timeout
-        while True:
-            try:
-                line = self.lines.get(timeout=max(deadline - time.monotonic(), 0.01))
-            except queue.Empty:
-                raise AssertionError(
-                    f"no line matching {pattern!r}:\n" + "".join(self.output[-40:])
-                ) from None
-            if match := re.search(pattern, line):
-                return match.group(0)
-
-    def stop(self) -> int:
-        self.process.terminate()
-        try:
-            return self.process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            return self.process.wait()
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.fixture(scope="module")

@@ -7,76 +7,23 @@ saves a screenshot of the page in its tmp folder.
 
 from __future__ import annotations
 
-import os
-import queue
 import re
-import socket
-import subprocess
-import sys
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from playwright.sync_api import expect
 
-from conftest import KITTI_FIXTURE, VIDEO_FIXTURE
+from conftest import KITTI_FIXTURE, VIDEO_FIXTURE, Cli, free_port
 from visual_odom.bagtools import kitti_to_bag
 from visual_odom.bundled import EXERCISES
 
 TEMPLATE = EXERCISES / "template.py"
 BAG_FRAMES = 30
-URL_LINE = re.compile(r"visual-odom viewer: (http://\S+)")
 TIMEOUT_MS = 20_000
 expect.set_options(timeout=TIMEOUT_MS)
 PANEL_IMAGES = 'img[src^="blob:"]'
 """The Input and Debug panels, in that order (viser shows a GUI image as a blob URL)."""
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-class Cli:
-    """``visual-odom run`` in a child process; its output is drained (and kept) by two threads."""
-
-    def __init__(self, *args: object, cwd: Path | None = None) -> None:
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=os.environ.copy(),
-            cwd=cwd,
-        )
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.output: list[str] = []
-        for stream in (self.process.stdout, self.process.stderr):
-            threading.Thread(target=self._drain, args=(stream,), daemon=True).start()
-
-    def _drain(self, stream) -> None:  # type: ignore[no-untyped-def]
-        for line in stream:
-            self.output.append(line)
-            self.lines.put(line)
-
-    def url(self, timeout: float = 60.0) -> str:
-        while True:
-            try:
-                line = self.lines.get(timeout=timeout)
-            except queue.Empty:
-                raise AssertionError("no viewer URL printed:\n" + "".join(self.output)) from None
-            if match := URL_LINE.search(line):
-                return match.group(1)
-
-    def stop(self) -> int:
-        self.process.terminate()
-        try:
-            return self.process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            return self.process.wait()
 
 
 @pytest.fixture(scope="module")

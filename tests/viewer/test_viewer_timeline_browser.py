@@ -3,15 +3,15 @@
 One ``visual-odom run STUDENT --bag BAG --lockstep`` for the module: a HAL student that echoes
 the ground truth as its estimate, 30 m off from frame ``JUMP_AT`` on; it holds its first estimate
 until the test says go (a file), so in lockstep the run waits at frame 1 for the page to pause
-it. The tests run in order on that session: step, jump hint, timeline, console. The demo runs
-on its own. Screenshots go to ``build/screenshots/``.
+it. The tests run in order on that session: step, jump hint, timeline, console. The demo is in
+``test_demo_browser.py``: it would be refused beside this module's runtime on the same domain.
+Screenshots go to ``build/screenshots/``.
 """
 
 from __future__ import annotations
 
 import base64
 import re
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import NamedTuple
@@ -20,9 +20,9 @@ import cv2
 import numpy as np
 import pytest
 from playwright.sync_api import expect
-from test_viewer_browser import PANEL_IMAGES, TIMEOUT_MS, Cli, free_port, image_sources
+from test_viewer_browser import PANEL_IMAGES, TIMEOUT_MS, image_sources
 
-from conftest import KITTI_FIXTURE
+from conftest import KITTI_FIXTURE, Cli, free_port
 from visual_odom.bagtools import kitti_to_bag
 from visual_odom.viewer._images import display_bgr
 
@@ -33,6 +33,7 @@ NEW_INPUT_IMAGE = (
     "([css, before]) => { const now = document.querySelectorAll(css)[0]; return now && now.src !== before; }"
 )
 SCREENSHOTS = KITTI_FIXTURE.parents[1] / "build" / "screenshots"
+SCREENSHOTS.mkdir(parents=True, exist_ok=True)
 STUDENT = """
 import os
 import time
@@ -188,36 +189,3 @@ def test_the_console_reads_with_time_frame_and_run_rules(page) -> None:  # type:
     page.screenshot(path=str(SCREENSHOTS / "console.png"))
     click(page, "Clear console")
     expect(console).to_contain_text("no output from the student code yet")
-
-
-def test_make_demo_loops_so_the_page_is_alive_after_30_s(browser, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    cli = Cli("demo", "--port", free_port(), cwd=tmp_path)
-    try:
-        url = cli.url(timeout=120)
-        started = time.monotonic()
-        context = browser.new_context(viewport={"width": 1400, "height": 1000})
-        page = context.new_page()
-        page.set_default_timeout(TIMEOUT_MS)
-        page.goto(url)
-        page.wait_for_function("() => /looping, pass 3/.test(document.body.innerText)", timeout=120_000)
-        remaining = 30.0 - (time.monotonic() - started)
-        if remaining > 0:
-            page.wait_for_timeout(remaining * 1000)  # the requirement itself: 30 s after the URL
-        first = status_frame(page)
-        page.wait_for_function(
-            f"""() => {{ const m = document.body.innerText.match(/Frame (\\d+) of 100/);
-                        return m && Number(m[1]) !== {first}; }}"""
-        )
-        before = image_sources(page)
-        page.wait_for_function(
-            NEW_INPUT_IMAGE,
-            arg=[PANEL_IMAGES, before[0]],
-        )
-        page.screenshot(path=str(SCREENSHOTS / "demo_after_30s.png"))
-        page.get_by_role("tab", name="Console").click()
-        expect(page.locator(".visual-odom-console")).to_contain_text("pass 3: starting reference.py afresh")
-        context.close()
-    finally:
-        code = cli.stop()
-    assert code in (0, 130, -15), "".join(cli.output)
-    assert not any("viewer refresh failed" in line for line in cli.output), "".join(cli.output)
