@@ -33,7 +33,7 @@ def test_make_demo_loops_so_the_page_is_alive_after_30_s(browser, tmp_path: Path
             page.wait_for_timeout(remaining * 1000)  # the requirement itself: 30 s after the URL
         first = status_frame(page)
         page.wait_for_function(
-            f"""() => {{ const m = document.body.innerText.match(/Frame (\\d+) of 100/);
+            f"""() => {{ const m = document.body.innerText.match(/Frames sent (\\d+) of 100/);
                         return m && Number(m[1]) !== {first}; }}"""
         )
         before = image_sources(page)

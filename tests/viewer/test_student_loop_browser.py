@@ -103,12 +103,12 @@ def test_serve_says_what_frame_0_waits_for_and_play_starts_it(browser, tmp_path:
         page.goto(url)
         waiting = page.locator(".visual-odom-info").filter(has_text="Waiting for a node to subscribe")
         expect(waiting).to_contain_text("/visual_odom/image_raw")
-        expect(page.get_by_text(f"Frame 0 of {BAG_FRAMES}")).to_be_visible()
+        expect(page.get_by_text(f"Frames sent 0 of {BAG_FRAMES}")).to_be_visible()
         page.screenshot(path=str(tmp_path / "serve_waiting.png"))
         tab(page, "Controls")
         page.get_by_role("button", name="Play", exact=True).click()
         tab(page, "Timeline")
-        expect(page.get_by_text(re.compile(r"Frame [1-9]\d* of"))).to_be_visible()
+        expect(page.get_by_text(re.compile(r"Frames sent [1-9]\d* of"))).to_be_visible()
         expect(waiting).to_have_count(0)
     finally:
         context.close()
@@ -130,7 +130,7 @@ def test_a_slow_student_is_told_it_skips_frames_and_lockstep_hands_over_every_on
     tab(page, "Timeline")
     expect(page.get_by_text(re.compile(r"Source bag bag · (playing|finished) \(lockstep"))).to_be_visible()
     expect(page.get_by_text(f"{BAG_FRAMES} frames", exact=False)).to_be_visible(timeout=60_000)
-    expect(page.get_by_text(f"Frame {BAG_FRAMES} of {BAG_FRAMES}")).to_be_visible()
+    expect(page.get_by_text(f"Frames sent {BAG_FRAMES} of {BAG_FRAMES}")).to_be_visible()
     expect(page.locator(".visual-odom-warning")).to_have_count(0)
     page.screenshot(path=str(tmp_path / "lockstep.png"))
 
@@ -208,7 +208,7 @@ def test_an_upload_mid_run_restarts_the_reference_with_the_new_size(  # type: ig
     line = cli.wait_for(rf"run \d+: video {VIDEO_FIXTURE.name} from frame 0, .*")
     assert "1240×376" in line and "student.py started again" in line
     tab(page, "Timeline")
-    expect(page.get_by_text("Frame 40 of 40")).to_be_visible(timeout=60_000)
+    expect(page.get_by_text("Frames sent 40 of 40")).to_be_visible(timeout=60_000)
     expect(page.get_by_text("Student code running")).to_be_visible()
     tab(page, "Console")
     console = console_text(page)

@@ -73,7 +73,9 @@ def status_text(page) -> str:  # type: ignore[no-untyped-def]
 
 
 def frame_index(page) -> int:  # type: ignore[no-untyped-def]
-    match = re.search(r"Frame (\d+)", page.get_by_text(re.compile(r"Frame \d+")).first.inner_text())
+    match = re.search(
+        r"Frames sent (\d+)", page.get_by_text(re.compile(r"Frames sent \d+")).first.inner_text()
+    )
     assert match is not None
     return int(match.group(1))
 
@@ -120,7 +122,7 @@ def test_an_uploaded_video_becomes_the_source(page) -> None:  # type: ignore[no-
     before = image_sources(page)
     seen = frame_index(page)
     page.wait_for_function(
-        """(seen) => { const m = document.body.innerText.match(/Frame (\\d+) of 40/);
+        """(seen) => { const m = document.body.innerText.match(/Frames sent (\\d+) of 40/);
                        return m && Number(m[1]) > seen; }""",
         arg=seen,
     )

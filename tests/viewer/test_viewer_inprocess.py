@@ -362,6 +362,39 @@ def test_the_loop_rate_and_console_reach_the_page_state(bus: Bus, under_test: Vi
     wait_for(lambda: "hello from the student" in viewer.page_state().console_html, what="the console line")
 
 
+def test_each_run_starts_with_a_console_rule_numbered_as_the_runtime_numbers_it(
+    under_test: ViewerUnderTest,
+) -> None:
+    viewer, controls = under_test.viewer, under_test.controls
+    controls.run_from_start()
+    run = controls.source_status().run
+    wait_for(lambda: f"run {run} · bag kitti00" in viewer.page_state().console_lines, what="the run's rule")
+    controls.print(f"[visual-odom] run {run}: bag kitti00 from frame 0")
+    controls.print("the student's first line")
+    lines = viewer.page_state().console_lines
+    assert lines.index(f"run {run} · bag kitti00") < lines.index("the student's first line")
+
+
+def test_the_loop_rate_reads_none_as_soon_as_the_student_is_gone(
+    bus: Bus, under_test: ViewerUnderTest
+) -> None:
+    viewer, controls = under_test.viewer, under_test.controls
+    msg = Float32()
+    msg.data = 47.5
+    bus.loop_rate.publish(msg)
+    wait_for(lambda: viewer.page_state().loop_hz == pytest.approx(47.5), what="the loop rate")
+    with controls.lock:
+        controls.student = StudentStatus("crashed", 1, "/tmp/exercise.py", "ZeroDivisionError: x")
+    try:
+        assert viewer.page_state().loop_hz is None  # not its last rate, up to 3 s old
+        wait_for(lambda: "Student loop –" in viewer.page_state().source_text, what="Student loop –")
+    finally:
+        with controls.lock:
+            controls.student = StudentStatus("running", None, "/tmp/exercise.py")
+    bus.loop_rate.publish(msg)  # the new process's first tick
+    wait_for(lambda: viewer.page_state().loop_hz == pytest.approx(47.5), what="the new process's rate")
+
+
 def test_rates_come_from_a_sliding_window_and_read_none_while_paused_or_ended(
     bus: Bus, under_test: ViewerUnderTest
 ) -> None:
@@ -420,7 +453,7 @@ def open_tab(page, name: str) -> None:  # type: ignore[no-untyped-def]
 def test_the_page_shows_status_and_console(page, under_test: ViewerUnderTest) -> None:  # type: ignore[no-untyped-def]
     from playwright.sync_api import expect
 
-    expect(page.get_by_text("Frame 42 of 100")).to_be_visible(timeout=10_000)
+    expect(page.get_by_text("Frames sent 42 of 100")).to_be_visible(timeout=10_000)
     expect(page.get_by_text("Student code running")).to_be_visible()
     with under_test.controls.lock:
         under_test.controls.student = StudentStatus("crashed", 1, "/tmp/exercise.py")

@@ -93,7 +93,7 @@ def page(browser, session: Session):  # type: ignore[no-untyped-def]
 
 
 def status_frame(page) -> int:  # type: ignore[no-untyped-def]
-    match = re.search(r"Frame (\d+) of \d+", page.locator("body").inner_text())
+    match = re.search(r"Frames sent (\d+) of \d+", page.locator("body").inner_text())
     assert match is not None
     return int(match.group(1))
 
@@ -110,7 +110,7 @@ def click(page, name: str) -> None:  # type: ignore[no-untyped-def]
 def test_a_step_in_lockstep_advances_the_source_by_exactly_one_frame(  # type: ignore[no-untyped-def]
     page, session: Session
 ) -> None:
-    expect(page.get_by_text("Frame 1 of 60")).to_be_visible()  # held: no estimate for frame 0 yet
+    expect(page.get_by_text("Frames sent 1 of 60")).to_be_visible()  # held: no estimate for frame 0 yet
     click(page, "Pause")
     expect(page.get_by_text(re.compile(r"· paused \("))).to_be_visible()
     session.go.touch()
@@ -120,7 +120,7 @@ def test_a_step_in_lockstep_advances_the_source_by_exactly_one_frame(  # type: i
     assert status_frame(page) == shown
     for step in (1, 2):
         click(page, "▶")
-        expect(page.get_by_text(f"Frame {shown + step} of 60")).to_be_visible()
+        expect(page.get_by_text(f"Frames sent {shown + step} of 60")).to_be_visible()
         expect(page.get_by_text(re.compile(rf"ATE RMSE .* · {shown + step} frames"))).to_be_visible()
         # The estimate is in, so lockstep would let the next frame go: being paused, it must not.
         page.wait_for_timeout(1000)
@@ -130,7 +130,9 @@ def test_a_step_in_lockstep_advances_the_source_by_exactly_one_frame(  # type: i
 
 def test_a_jump_of_the_estimate_is_named_with_its_frame(page) -> None:  # type: ignore[no-untyped-def]
     click(page, "Play")
-    expect(page.get_by_text(f"Frame {JUMP_AT}: the estimate jumped 30.0 m")).to_be_visible()
+    hint = page.get_by_text(f"Frame {JUMP_AT}: the estimate jumped 30.0 m")
+    expect(hint).to_be_visible()
+    hint.scroll_into_view_if_needed()  # below the plot: the screenshot shows the hint itself
     page.screenshot(path=str(SCREENSHOTS / "jump_hint.png"))
 
 
@@ -149,14 +151,16 @@ def _shown_input(page) -> np.ndarray:  # type: ignore[no-untyped-def]
 
 
 def test_the_timeline_shows_frame_k_as_the_bag_has_it(page) -> None:  # type: ignore[no-untyped-def]
-    page.wait_for_function(f"() => /Frame {BAG_FRAMES} of 60/.test(document.body.innerText)", timeout=60_000)
+    page.wait_for_function(
+        f"() => /Frames sent {BAG_FRAMES} of 60/.test(document.body.innerText)", timeout=60_000
+    )
     k = 7
     before = image_sources(page)
     box = page.locator("xpath=//*[normalize-space(text())='Frame']/following::input[not(@type='hidden')][1]")
     box.fill(str(k))
     box.press("Enter")
     expect(
-        page.get_by_text(f"Viewing frame {k} of {BAG_FRAMES - 1} · position error 0.000 m")
+        page.get_by_text(f"Viewing frame {k} (newest {BAG_FRAMES - 1}) · position error 0.000 m")
     ).to_be_visible()
     page.wait_for_function(
         NEW_INPUT_IMAGE,

@@ -35,7 +35,7 @@ from visual_odom.viewer._panels import (
     student_banner,
     student_markdown,
 )
-from visual_odom.viewer._scene import CHUNK_SEGMENTS, Polyline, TrajectoryScene
+from visual_odom.viewer._scene import CHUNK_SEGMENTS, GT_FRUSTUM_M, Polyline, TrajectoryScene
 from visual_odom.viewer._trajectories import TrajectoryStore
 from visual_odom.viewer._views import MIN_RADIUS_M, TOP_DIRECTION, fit_camera, fit_distance, in_view
 from visual_odom.viewer._world import (
@@ -185,7 +185,7 @@ def test_the_scene_follows_the_recent_trajectory_and_aligns_the_estimate(server)
     np.testing.assert_allclose(scene.world_offset, [-4.5, 0.0, 0.0])
     centre, radius = scene.follow_sphere()
     np.testing.assert_allclose(centre, [0.0, 0.0, 0.0], atol=1e-9)
-    assert radius == max(4.5, MIN_RADIUS_M)
+    assert radius == max(4.5, MIN_RADIUS_M) + GT_FRUSTUM_M  # and the frustum drawn ahead of the pose
     scene.set_alignment((2.0, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)))
     assert scene.estimate.drawn_scale == 2.0
     scene.follow = False
@@ -230,8 +230,8 @@ def test_without_ground_truth_the_errors_panel_says_so() -> None:
 
 def test_status_texts() -> None:
     status = SourceStatus("bag kitti", "bag", 42, 100, 9.96, 1.0, False, True, False, True)
-    text = source_markdown(status, Rates(source_hz=9.96, loop_hz=49.5, estimate_hz=None), run=3)
-    assert "Frame 42 of 100" in text and "playing" in text and "looping, pass 3" in text
+    text = source_markdown(status, Rates(source_hz=9.96, loop_hz=49.5, estimate_hz=None), pass_number=3)
+    assert "Frames sent 42 of 100" in text and "playing" in text and "looping, pass 3" in text
     assert "Source 10.0 Hz" in text and "Student loop 49.5 Hz" in text and "Estimates –" in text
     assert progress_percent(status) == 42.0
     live = status._replace(kind="live", frame_count=None, paused=True)

@@ -46,7 +46,8 @@ def _hz(value: float | None) -> str:
     return "–" if value is None else f"{value:.1f} Hz"
 
 
-def source_markdown(status: SourceStatus | None, rates: Rates, run: int = 1) -> str:
+def source_markdown(status: SourceStatus | None, rates: Rates, pass_number: int = 1) -> str:
+    """Source line, frame line, rates; ``pass_number``: passes of frames seen (a looping source)."""
     if status is None:
         return "**Source** not available"
     if status.finished:
@@ -62,10 +63,10 @@ def source_markdown(status: SourceStatus | None, rates: Rates, run: int = 1) -> 
     if status.lockstep:
         extras = ["lockstep"]
     if status.loop:
-        extras.append(f"looping, pass {run}")
+        extras.append(f"looping, pass {pass_number}")
     return (
         f"**Source** {status.name} · {state} ({', '.join(extras)})  \n"
-        f"Frame {status.frame_index}{total}  \n"
+        f"Frames sent {status.frame_index}{total}  \n"
         f"Source {_hz(rates.source_hz)} · Student loop {_hz(rates.loop_hz)} · "
         f"Estimates {_hz(rates.estimate_hz)}"
     )
@@ -215,7 +216,11 @@ class StatusPanel:
         return self._source.content, self._student.content
 
     def update(
-        self, source: SourceStatus | None, student: StudentStatus | None, rates: Rates, run: int = 1
+        self,
+        source: SourceStatus | None,
+        student: StudentStatus | None,
+        rates: Rates,
+        pass_number: int = 1,
     ) -> None:
         gone = student is not None and student.state in ("crashed", "could not start")
         waiting = source_banner(source) if not (gone and source and source.waiting_for) else ""
@@ -225,7 +230,7 @@ class StatusPanel:
         ):
             if handle.content != content:
                 handle.content = content
-        text = source_markdown(source, rates, max(run, 1))
+        text = source_markdown(source, rates, max(pass_number, 1))
         if self._source.content != text:
             self._source.content = text
         percent = progress_percent(source)
@@ -294,6 +299,10 @@ class ConsoleLine(NamedTuple):
     text: str
     separator: bool = False
     """A run start, drawn as a rule."""
+
+
+_PREFIX_CHARS = len("00:00:00") + 6 + 1
+"""The time and frame column of a console line (``_render_line``), in characters."""
 
 
 class ConsolePanel:
@@ -371,8 +380,10 @@ class ConsolePanel:
                 '<div style="border-top:1px solid #5a6b7a;margin:0.35em 0 0.15em;color:#8fb6d8;'
                 f'white-space:pre-wrap">── {clock}{frame} · {text}</div>'
             )
+        # A hanging indent: a wrapped line goes on under its text, never under the time column.
         return (
-            f'<div style="white-space:pre-wrap;overflow-wrap:normal;word-break:normal">'
+            f'<div style="white-space:pre-wrap;overflow-wrap:normal;word-break:normal;'
+            f'padding-left:{_PREFIX_CHARS}ch;text-indent:-{_PREFIX_CHARS}ch">'
             f'<span style="color:#7d8590;user-select:none">{clock}{frame:>6} </span>{text}</div>'
         )
 
@@ -385,6 +396,9 @@ class ConsolePanel:
         # column-reverse keeps the box scrolled to its newest line without any script; long
         # tokens scroll sideways instead of breaking; the box's height can be dragged.
         return (
+            '<div style="color:#7d8590;font-size:0.75em;margin:0 0.2em 0.25em">Each line: the time, '
+            "then f<i>N</i>, the newest input frame when the line arrived; drag the box's corner to resize."
+            "</div>"
             '<div class="visual-odom-console" style="display:flex;flex-direction:column-reverse;'
             "height:24em;min-height:6em;resize:vertical;overflow:auto;background:#111;color:#ddd;"
             'border-radius:4px;margin:0;padding:0.4em 0.5em">'

@@ -31,6 +31,8 @@ CHUNK_SEGMENTS = 100
 """Segments per line-segments node."""
 FOLLOW_WINDOW = 60
 """Points of the followed trajectory the follow camera keeps in view (6 s of KITTI at 10 Hz)."""
+GT_FRUSTUM_M = 2.0
+"""Depth of the current camera's frustum as drawn, metres."""
 GRID_CELL_M = 5.0
 GRID_SECTION_M = 50.0
 PAST_RUN_COLORS = ((236, 140, 140), (243, 178, 178), (248, 208, 208))
@@ -186,7 +188,7 @@ class TrajectoryScene:
             f"{WORLD}/ground_truth_pose",
             fov=np.deg2rad(40.0),
             aspect=frustum_aspect,
-            scale=2.0,
+            scale=GT_FRUSTUM_M,
             thickness=2.0,
             thickness_units="screen",
             color=GROUND_TRUTH_COLOR,
@@ -296,9 +298,10 @@ class TrajectoryScene:
         return drawn
 
     def follow_sphere(self) -> tuple[np.ndarray, float]:
-        """Centre and radius (page coordinates) of what following keeps in view."""
+        """Centre and radius (page coordinates) of what following keeps in view: the points,
+        and the current camera's frustum drawn ahead of its pose (seen cut off by the edge)."""
         centre, radius = bounding_sphere(self._follow_points())
-        return centre + self.world_offset, radius
+        return centre + self.world_offset, radius + GT_FRUSTUM_M
 
     def _follow_points(self) -> np.ndarray:
         if self._frame_marked:

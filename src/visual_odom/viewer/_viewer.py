@@ -114,8 +114,10 @@ class Viewer:
         self._last_estimate: float | None = None  # monotonic time of the newest estimate
         self._timeline_lock = threading.Lock()
         self._viewing: int | None = None  # the frame the timeline shows; None: live
-        self._run_generation: int | None = None
-        self._run = 0
+        self._pass_generation: int | None = None
+        self._passes = 0  # passes of frames seen ("looping, pass N")
+        self._pass_run: int | None = None  # the runtime's run of the last pass seen
+        self._console_run: int | None = None  # the runtime's run of the console's last rule
         self._source_paused = False
         self._cameras_reported: set[int] = set()
         self._source_name: str | None = None
@@ -254,11 +256,15 @@ class Viewer:
         with self._rate_lock:
             self._loop_rate = (float(msg.data), time.monotonic())  # type: ignore[attr-defined]
 
-    def _rates(self, source: SourceStatus | None = None) -> Rates:
-        """Rates over the last ``RATE_WINDOW_S``; source and estimates "–" while paused or ended."""
+    def _rates(self, source: SourceStatus | None = None, student: StudentStatus | None = None) -> Rates:
+        """Rates over the last ``RATE_WINDOW_S``; source and estimates "–" while paused or ended,
+        the student loop "–" as soon as our student's process is not running (crashed, stopped,
+        could not start: its last rate, up to ``LOOP_RATE_STALE_S`` old, read as if it ran on)."""
         now = time.monotonic()
         stopped = source is not None and (source.paused or source.finished)
         with self._rate_lock:
+            if student is not None and student.state not in ("none", "running"):
+                self._loop_rate = None  # a new process's first tick sets it again
             source_hz = None if stopped else _window_rate(self._frame_times, now)
             estimate_hz = None if stopped else _window_rate(self._estimate_times, now)
             loop_hz = None
@@ -415,8 +421,8 @@ class Viewer:
         self._source_paused = bool(source and source.paused)
         self._has_ground_truth = bool(source and source.has_ground_truth)
         self._note_run(source)
-        rates = self._rates(source)
-        self._status.update(source, student, rates, self._run)
+        rates = self._rates(source, student)
+        self._status.update(source, student, rates, self._passes)
         self._page_controls.refresh(source, student)
         with self._timeline_lock:
             if self._viewing is not None and not self._source_paused:
@@ -429,14 +435,22 @@ class Viewer:
             self._keep_in_view()
 
     def _note_run(self, source: SourceStatus | None) -> None:
-        """A new run of frames (restart, loop, new source): a rule in the console, live timeline."""
-        generation = self._frames.generation
-        if self._frames.count() == 0 or generation == self._run_generation:
-            return
-        self._run_generation = generation
-        self._run += 1
+        """A rule in the console at each run start, numbered as the runtime's own "run N:" line
+        (seen here before the student's first output: its process has only just started); and
+        at each new pass of frames (a loop, a restart): a rule for a loop's pass, live timeline."""
         name = source.name if source is not None else "the live topics"
-        self._console.add_separator(f"run {self._run} · {name}", 0)
+        if source is not None and source.run != self._console_run:
+            self._console_run = source.run
+            self._console.add_separator(f"run {source.run} · {name}", 0)
+        generation = self._frames.generation
+        if self._frames.count() == 0 or generation == self._pass_generation:
+            return
+        self._pass_generation = generation
+        self._passes += 1
+        run = source.run if source is not None else None
+        if run == self._pass_run:  # the same run: a looping source's next pass
+            self._console.add_separator(f"pass {self._passes} · {name}", 0)
+        self._pass_run = run
         with self._timeline_lock:
             if self._viewing is not None:
                 self._viewing = None
@@ -458,7 +472,7 @@ class Viewer:
             error = "no estimate for this frame"
         else:
             error = "no ground truth for this frame"
-        return f"**Viewing frame {self._viewing}** of {newest} · {error} · Play returns to live"
+        return f"**Viewing frame {self._viewing}** (newest {newest}) · {error} · Play returns to live"
 
     def _keep_in_view(self) -> None:
         """Back off a following tab's camera when the recent trajectory would not fit in it."""
@@ -543,7 +557,7 @@ class Viewer:
         source = self._controls.source_status()
         student = self._controls.student_status()
         playing = source is not None and not (source.paused or source.finished)
-        rates = self._rates(source)
+        rates = self._rates(source, student)
         now = time.monotonic()
         with self._rate_lock:
             last = self._last_estimate
@@ -576,7 +590,7 @@ class Viewer:
         """What the page shows now, read back from the viewer's side of the page."""
         with self._timeline_lock:
             viewing = self._viewing
-        rates = self._rates(self._controls.source_status())
+        rates = self._rates(self._controls.source_status(), self._controls.student_status())
         return PageState(
             loop_hz=rates.loop_hz,
             rates=rates,
