@@ -3,7 +3,7 @@
 One ``visual-odom run STUDENT --bag BAG --lockstep`` for the module: a HAL student that echoes
 the ground truth as its estimate, 30 m off from frame ``JUMP_AT`` on; it holds its first estimate
 until the test says go (a file), so in lockstep the run waits at frame 1 for the page to pause
-it. The tests run in order on that session: step, jump hint, timeline, console. The demo is in
+it. The tests run in order on that session: step, jump hint, timeline, step keys, console. The demo is in
 ``test_demo_browser.py``: it would be refused beside this module's runtime on the same domain.
 Screenshots go to ``build/screenshots/``.
 """
@@ -178,6 +178,14 @@ def test_the_timeline_shows_frame_k_as_the_bag_has_it(page) -> None:  # type: ig
     assert differences[k] < 6.0  # two JPEG passes (the store, then viewer), nothing more
     page.mouse.move(300, 600)  # no tooltip over the plot
     page.screenshot(path=str(SCREENSHOTS / "timeline.png"))
+
+
+def test_arrow_keys_and_p_n_step_the_timeline(page) -> None:  # type: ignore[no-untyped-def]
+    """After the last test: paused, viewing frame 7."""
+    page.mouse.click(300, 600)  # the scene has the focus, not the frame box (keys there edit it)
+    for key, frame in (("ArrowLeft", 6), ("N", 7), ("ArrowRight", 8), ("P", 7)):
+        page.keyboard.press(key)
+        expect(page.get_by_text(f"Viewing frame {frame} (newest {BAG_FRAMES - 1})")).to_be_visible()
 
 
 def test_the_console_reads_with_time_frame_and_run_rules(page) -> None:  # type: ignore[no-untyped-def]

@@ -1,7 +1,7 @@
 """The timeline: the error plot over frames, a frame slider under it on the same x range, step
 buttons and the hints.
 
-Moving the slider (or ◀ / ▶, or the P / N keys) pauses the source and shows frame k: the
+Moving the slider (or ◀ / ▶, or the ←/→ or P / N keys) pauses the source and shows frame k: the
 viewer puts frame k's stored images in the panels and marks its poses in the scene. ▶ at the
 newest frame of a paused source asks the runtime for exactly one more frame (in lockstep, once
 the student has estimated the last one). Play goes back to live. The state is shared: every tab
@@ -14,8 +14,9 @@ and named, with their frame, in the hints.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import viser
@@ -26,6 +27,12 @@ from ._hints import Jump
 PLOT_POINTS = 1000
 """Most points sent per plot series; longer runs are thinned evenly."""
 _PREVIOUS, _PAUSE, _PLAY, _NEXT = "◀", "Pause", "Play", "▶"
+_StepKey = Literal["arrowleft", "arrowright", "P", "N"]
+"""The timeline's step keys (among viser's hotkey names)."""
+
+
+def _step_on_trigger(on_step: Callable[[int], None], step: int, _event: object) -> None:
+    on_step(step)
 
 
 class Timeline:
@@ -71,12 +78,18 @@ class Timeline:
 
         self._slider.on_update(self._picked)
         self._buttons.on_click(self._clicked)
-        previous = gui.add_command(
-            "Previous frame", hotkey="arrowleft", description="Timeline: one frame back"
+        # ←/→ as the issue asks; viser's camera also turns while an arrow is held (50°/s, its
+        # CameraControls.tsx), so P / N step without moving the view.
+        steps: tuple[tuple[str, tuple[_StepKey, _StepKey], int], ...] = (
+            ("Previous frame", ("arrowleft", "P"), -1),
+            ("Next frame", ("arrowright", "N"), +1),
         )
-        following = gui.add_command("Next frame", hotkey="arrowright", description="Timeline: one frame on")
-        previous.on_trigger(lambda _: on_step(-1))
-        following.on_trigger(lambda _: on_step(+1))
+        for label, keys, step in steps:
+            for key in keys:
+                command = gui.add_command(
+                    label, hotkey=key, description=f"Timeline: one frame {'back' if step < 0 else 'on'}"
+                )
+                command.on_trigger(functools.partial(_step_on_trigger, on_step, step))
         self._actions: dict[str, Callable[[], None]] = {
             _PREVIOUS: lambda: on_step(-1),
             _NEXT: lambda: on_step(+1),

@@ -114,6 +114,7 @@ class Viewer:
         self._last_estimate: float | None = None  # monotonic time of the newest estimate
         self._timeline_lock = threading.Lock()
         self._viewing: int | None = None  # the frame the timeline shows; None: live
+        self._picks = 0  # frames picked so far (a status read before the last pick is stale)
         self._pass_generation: int | None = None
         self._passes = 0  # passes of frames seen ("looping, pass N")
         self._pass_run: int | None = None  # the runtime's run of the last pass seen
@@ -327,6 +328,7 @@ class Viewer:
         frame = int(np.clip(frame, 0, newest))
         with self._timeline_lock:
             self._viewing = frame
+            self._picks += 1
             self._show_frame(frame)
 
     def _step(self, direction: int) -> None:
@@ -407,6 +409,8 @@ class Viewer:
             scene.set_frustum_aspect(size[0] / size[1])
 
     def _refresh_status(self) -> None:
+        with self._timeline_lock:
+            picks = self._picks  # a pick after this: the status below is from before its pause
         source = self._controls.source_status()
         student = self._controls.student_status()
         if source is not None:
@@ -425,7 +429,7 @@ class Viewer:
         self._status.update(source, student, rates, self._passes)
         self._page_controls.refresh(source, student)
         with self._timeline_lock:
-            if self._viewing is not None and not self._source_paused:
+            if self._viewing is not None and not self._source_paused and self._picks == picks:
                 self._viewing = None  # played (here or from another tab): live again
                 self._show_frame(None)
             self._timeline.set_frames(self._frames.newest(), self._viewing)
@@ -463,7 +467,8 @@ class Viewer:
             return "Waiting for the first frame."
         if self._viewing is None:
             state = "paused: ◀ ▶ step, ▶ at the end plays one more frame" if self._source_paused else "live"
-            return f"**Frame {newest}** ({state}) · drag the slider, or ◀ / ▶ (keys P / N), to look back"
+            keys = "keys ← / → or P / N"
+            return f"**Frame {newest}** ({state}) · drag the slider, or ◀ / ▶ ({keys}), to look back"
         stamp = self._frames.stamp(self._viewing)
         pose, estimate = self._store.at(stamp) if stamp is not None else (None, None)
         if pose is not None and estimate is not None:
