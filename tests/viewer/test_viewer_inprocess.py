@@ -56,8 +56,11 @@ class FakeControls:
         self.listeners: list[Callable[[str], None]] = []
 
     def reset_status(self) -> None:
-        """What every test starts from: frame 42 of 100 of the bag, the student running."""
-        self.source = SourceStatus("bag kitti00", "bag", 42, 100, 10.0, 1.0, False, False, False, True)
+        """What every test starts from: frame 42 of 100 of the bag, the student running; the run
+        number stays (a runtime's never goes back: 2 → 0 would read as a new run, whose reset
+        of the debug panel could land in the next test)."""
+        run = self.source.run if hasattr(self, "source") else 0
+        self.source = SourceStatus("bag kitti00", "bag", 42, 100, 10.0, 1.0, False, False, False, True, run)
         self.student = StudentStatus("running", None, "/tmp/exercise.py")
 
     def _record(self, name: str, arg: object = None) -> None:
@@ -233,9 +236,15 @@ def shared_viewer(bus: Bus) -> Iterator[ViewerUnderTest]:
 @pytest.fixture
 def under_test(shared_viewer: ViewerUnderTest) -> ViewerUnderTest:
     """The module's viewer with empty trajectories (what the page's Reset button does)."""
-    shared_viewer.viewer.reset_trajectories()
     with shared_viewer.controls.lock:
         shared_viewer.controls.reset_status()  # no test depends on what an earlier one clicked
+    # The viewer has taken that status (a source switched back empties the trajectories) ...
+    wait_for(
+        lambda: "bag kitti00" in (text := shared_viewer.viewer.page_state().source_text)
+        and "Frames sent 42 of 100" in text,
+        what="the viewer on the reset status",
+    )
+    shared_viewer.viewer.reset_trajectories()  # ... before they are emptied for this test
     return shared_viewer
 
 
