@@ -19,6 +19,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from playwright.sync_api import expect
 from test_viewer_browser import PANEL_IMAGES, TIMEOUT_MS, image_sources
 
@@ -88,8 +89,22 @@ def page(browser, session: Session):  # type: ignore[no-untyped-def]
     page.set_default_timeout(TIMEOUT_MS)
     page.goto(session.url)
     page.get_by_text("Visual odometry").wait_for()
+    dismiss_software_webgl_notice(page)
     yield page
     context.close()
+
+
+def dismiss_software_webgl_notice(page) -> None:  # type: ignore[no-untyped-def]
+    """Close viser's "Software WebGL rendering detected" notice: these screenshots go into the
+    README, where it would read as a problem of the student's machine. It shows only without a
+    GPU, within a few seconds of the page load, so a page with a GPU waits 5 s for nothing."""
+    notice = page.get_by_role("alert").filter(has_text="Software WebGL rendering detected")
+    try:
+        notice.wait_for(timeout=5_000)
+    except PlaywrightTimeout:
+        return
+    notice.get_by_role("button").first.click()
+    expect(notice).to_have_count(0)
 
 
 def status_frame(page) -> int:  # type: ignore[no-untyped-def]
