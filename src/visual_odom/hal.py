@@ -210,8 +210,15 @@ class HalClient:
         if stamp_ns is None:
             return -1
         with self._lock:
-            if stamp_ns not in self._frame_numbers and self._frame_numbers:
+            known = stamp_ns in self._frame_numbers
+            numbered = bool(self._frame_numbers)
+        # No number yet, though the runtime sends them: the number's reader may have matched a
+        # moment after the image's (a student started mid-run read frame 8 as frame 0, seen on
+        # 2 loaded cores), or its message is a moment behind the frame: wait as for the others.
+        if not known and (numbered or self._node.count_publishers(topics.FRAME_NUMBER.name) > 0):
+            with self._lock:
                 self._lock.wait_for(lambda: stamp_ns in self._frame_numbers, timeout=_GT_WAIT_S)
+        with self._lock:
             return self._frame_numbers.get(stamp_ns, self._returned_index)
 
     def frame_stamp(self) -> float | None:

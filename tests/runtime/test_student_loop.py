@@ -74,7 +74,8 @@ def test_run_from_start_rewind_and_restart_each_leave_a_consistent_state(
         at = runtime.source_status().frame_index
         runtime.restart_student()
         pids = {pid for pid, _ in _lines(log)}
-        assert wait_until(lambda: runtime.node.count_subscribers(topics.IMAGE_RAW.name) >= 1, timeout=30)
+        listening = (topics.IMAGE_RAW.name, topics.FRAME_NUMBER.name)  # getFrameIndex() reads the latter
+        assert wait_until(lambda: all(runtime.node.count_subscribers(t) >= 1 for t in listening), timeout=30)
         runtime.resume()
         assert wait_until(lambda: {pid for pid, _ in _lines(log)} - pids, timeout=30)
         third = [k for pid, k in _lines(log) if pid not in pids]
