@@ -9,11 +9,12 @@ from pathlib import Path
 
 import pytest
 
-# Before anything imports rclpy: this session's traffic stays on its own domain and on this host.
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("VISUAL_ODOM_TEST_DOMAIN", str(1 + os.getpid() % 100))
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+from visual_odom.bus.dds import configure_middleware, private_domain
 
-from visual_odom.bus.dds import configure_middleware
+# Before anything imports rclpy: this session's traffic stays on its own domain (held for the
+# session, so another test run, an eval or a grade job on this host cannot pick it) and on this host.
+os.environ["ROS_DOMAIN_ID"] = os.environ.get("VISUAL_ODOM_TEST_DOMAIN") or str(private_domain())
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 configure_middleware()
 

@@ -74,3 +74,21 @@ def test_a_private_domain_is_free_and_held() -> None:
     assert domain in dds.PRIVATE_DOMAINS and not dds.domain_in_use(domain)
     assert dds.private_domain() != domain  # held by this process: not handed out twice
     assert dds.claim_domain(domain, "private")  # ours already
+
+
+def test_a_domain_with_someone_on_it_is_in_use_until_they_leave() -> None:
+    import rclpy
+    from rclpy.context import Context
+
+    own = int(os.environ["ROS_DOMAIN_ID"])
+    busy = next(d for d in range(60, 101) if d != own and not dds.domain_in_use(d))
+    context = Context()
+    rclpy.init(context=context, domain_id=busy)
+    node = rclpy.create_node("someone_else", context=context)
+    try:
+        assert dds.domain_in_use(busy)
+    finally:
+        node.destroy_node()  # type: ignore[no-untyped-call]
+        context.try_shutdown()
+        context.destroy()
+    assert not dds.domain_in_use(busy)

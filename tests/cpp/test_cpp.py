@@ -47,20 +47,8 @@ static std::string rejects(void (*call)()) {
   return "accepted";
 }
 
-void exercise() {
-  std::vector<long> seen;
-  std::vector<std::string> shapes;
-  bool empty_truth_before_frames = WebGUI::get_gt().empty() && WebGUI::get_frame_index() == -1;
-  while (seen.size() < 20) {
-    cv::Mat image = WebGUI::get_image();
-    if (image.empty() || (!seen.empty() && WebGUI::get_frame_index() == seen.back())) continue;
-    seen.push_back(WebGUI::get_frame_index());
-    shapes.push_back(std::to_string(image.rows) + "x" + std::to_string(image.cols) + "x" +
-                     std::to_string(image.channels()) + (image.type() == CV_8UC3 ? " CV_8UC3" : " other"));
-    std::vector<double> gt = WebGUI::get_gt();
-    WebGUI::show_image(image);
-    WebGUI::show_estimated_point(gt);
-  }
+static void write_report(const std::vector<long>& seen, const std::vector<std::string>& shapes,
+                         bool empty_truth_before_frames) {
   cv::Mat K = WebGUI::get_camera_matrix();
   std::ofstream out("seen.json");
   out.precision(17);
@@ -76,6 +64,24 @@ void exercise() {
       << rejects([] { WebGUI::show_estimated_pose(cv::Mat::eye(3, 3, CV_64F)); }) << "\", \""
       << rejects([] { WebGUI::show_image(cv::Mat(4, 4, CV_32F, cv::Scalar(2.0))); }) << "\", \""
       << rejects([] { Frequency().tick(-1); }) << "\"]}";
+}
+
+void exercise() {
+  std::vector<long> seen;
+  std::vector<std::string> shapes;
+  bool empty_truth_before_frames = WebGUI::get_gt().empty() && WebGUI::get_frame_index() == -1;
+  while (true) {
+    cv::Mat image = WebGUI::get_image();
+    if (image.empty() || (!seen.empty() && WebGUI::get_frame_index() == seen.back())) continue;
+    seen.push_back(WebGUI::get_frame_index());
+    shapes.push_back(std::to_string(image.rows) + "x" + std::to_string(image.cols) + "x" +
+                     std::to_string(image.channels()) + (image.type() == CV_8UC3 ? " CV_8UC3" : " other"));
+    std::vector<double> gt = WebGUI::get_gt();
+    WebGUI::show_image(image);
+    // before the last estimate: the run ends (and stops this process) once every frame has one
+    if (seen.size() == 20) write_report(seen, shapes, empty_truth_before_frames);
+    WebGUI::show_estimated_point(gt);
+  }
 }
 """
 

@@ -289,35 +289,6 @@ def test_ctrl_c_stops_every_run_and_leaves_nothing(bags: list[Path], tmp_path: P
     assert "interrupted" in err
 
 
-def test_a_domain_with_someone_on_it_is_not_taken() -> None:
-    import rclpy
-    from rclpy.context import Context
-
-    from visual_odom.evaluation.grade import DOMAIN_IDS, DomainLease, domain_in_use
-
-    own = int(os.environ["ROS_DOMAIN_ID"])
-    busy, *others = [d for d in range(60, 101) if d != own and not domain_in_use(d)][:4]
-    context = Context()
-    rclpy.init(context=context, domain_id=busy)
-    node = rclpy.create_node("someone_else", context=context)
-    try:
-        assert domain_in_use(busy)
-        leases = []
-        try:
-            for _ in others:  # every candidate but the busy one, each once
-                leases.append(DomainLease(exclude=[d for d in DOMAIN_IDS if d != busy and d not in others]))
-            assert sorted(lease.domain for lease in leases) == sorted(others)
-            with pytest.raises(Exception, match="no free ROS_DOMAIN_ID"):
-                DomainLease(exclude=[d for d in DOMAIN_IDS if d != busy and d not in others])
-        finally:
-            for lease in leases:
-                lease.release()
-    finally:
-        node.destroy_node()  # type: ignore[no-untyped-call]
-        context.try_shutdown()
-        context.destroy()
-
-
 def test_grade_rejects_bad_input_in_one_line(bags: list[Path], tmp_path: Path) -> None:
     for args in (
         ("grade", tmp_path / "nobody", "--bag", bags[0]),

@@ -6,8 +6,10 @@ stops by signal, silent or vanishing solutions, bad options, bags with nothing t
 
 from __future__ import annotations
 
+import concurrent.futures
 import json
 import os
+import queue
 import re
 import signal
 import subprocess
@@ -21,6 +23,7 @@ import pytest
 
 from conftest import KITTI_FIXTURE, run_cli
 from visual_odom.bundled import EXERCISES
+from visual_odom.bus.dds import private_domain
 
 TEMPLATE = EXERCISES / "template.py"
 pytestmark = pytest.mark.slow
@@ -103,13 +106,17 @@ def test_two_evals_on_one_domain_leave_the_reference_score_unchanged(
     assert str(domains["reference"]) != os.environ["ROS_DOMAIN_ID"]
 
 
-def _start(*args: object) -> subprocess.Popen[str]:
+def _start(*args: object, domain: int | None = None) -> subprocess.Popen[str]:
+    """``visual-odom ARGS`` in a child process, on this session's domain or on ``domain``."""
+    env = os.environ.copy()
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
     return subprocess.Popen(
         [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env=os.environ.copy(),
+        env=env,
     )
 
 
@@ -150,26 +157,39 @@ def test_run_refuses_to_start_beside_another_runtime_on_its_domain(kitti_bag: Pa
 # --- stops keep their output
 
 
+STOPS_AT_ONCE = 4
+"""Runs stopped side by side, each on a domain of its own (one runtime per domain)."""
+
+
 def test_twenty_stops_by_signal_each_keep_their_three_files(kitti_bag: Path, tmp_path: Path) -> None:
     student = tmp_path / "printing.py"
     student.write_text(PRINTING_TEMPLATE)
-    failures = []
-    for k in range(20):
-        out = tmp_path / f"out{k}"
-        runner = _start(
-            "run", student, "--bag", kitti_bag, "--loop", "--rate", "20", "--no-gui", "--out", out
-        )
-        _wait_for_line(runner, r"^frame \d+")
-        time.sleep(0.05 * (k % 5))  # stop at different moments of the playback
-        runner.send_signal(signal.SIGTERM if k % 2 == 0 else signal.SIGINT)
-        _, err = runner.communicate(timeout=60)
+    domains: queue.Queue[int] = queue.Queue()
+    for _ in range(STOPS_AT_ONCE):
+        domains.put(private_domain())
+
+    def stop_one(k: int) -> tuple[int, int, list[str], str] | None:
+        domain = domains.get()
+        try:
+            out = tmp_path / f"out{k}"
+            runner = _start(
+                "run", student, "--bag", kitti_bag, "--loop", "--rate", "20", "--no-gui", "--out", out,
+                domain=domain,
+            )
+            _wait_for_line(runner, r"^frame \d+")
+            time.sleep(0.05 * (k % 5))  # stop at different moments of the playback
+            runner.send_signal(signal.SIGTERM if k % 2 == 0 else signal.SIGINT)
+            _, err = runner.communicate(timeout=60)
+        finally:
+            domains.put(domain)
         files = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
-        if (
-            files != ["estimated.tum", "groundtruth.tum", "run.json"]
-            or "Traceback" in err
-            or runner.returncode < 0
-        ):
-            failures.append((k, runner.returncode, files, err[-2000:]))
+        kept = files == ["estimated.tum", "groundtruth.tum", "run.json"]
+        if not kept or "Traceback" in err or runner.returncode < 0:
+            return k, runner.returncode, files, err[-2000:]
+        return None
+
+    with concurrent.futures.ThreadPoolExecutor(STOPS_AT_ONCE) as pool:
+        failures = [failure for failure in pool.map(stop_one, range(20)) if failure is not None]
     assert failures == []
 
 

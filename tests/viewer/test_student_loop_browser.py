@@ -4,8 +4,8 @@ process, the file edited and saved by the test, the page read in chromium.
 First ``serve`` on its own (what frame 0 waits for, Play). Then one runtime and one browser for
 the rest, in order on the same session: a slow
 student whose skipped frames are reported, then Lockstep; a save that runs from frame 0 and keeps
-the last runs faded; a SyntaxError on save, then the fix; a crash; the reference with an upload
-of another size. Each test saves screenshots in its tmp folder.
+the last runs faded; a SyntaxError on save, then the fix; a crash. Last, the reference in a runtime of
+its own, with an upload of another size. Each test saves screenshots in its tmp folder.
 """
 
 from __future__ import annotations
@@ -247,25 +247,33 @@ def test_a_crash_is_highlighted_with_its_last_line_and_the_debug_image_greys(  #
     page.screenshot(path=str(tmp_path / "crash.png"))
 
 
-def test_an_upload_mid_run_restarts_the_reference_with_the_new_size(  # type: ignore[no-untyped-def]
-    page, session, student_file: Path, tmp_path: Path
-) -> None:
-    cli, _ = session
-    save(student_file, REFERENCE.read_text())
-    cli.wait_for(r"run \d+: bag bag from frame 0")
-    tab(page, "Status")
-    expect(page.get_by_text("Student code running")).to_be_visible()
-    expect(page.get_by_text(re.compile(r"ATE RMSE \d"))).to_be_visible()
-    tab(page, "Controls")
-    with page.expect_file_chooser() as chooser:
-        page.get_by_role("button", name="Upload video").click()
-    chooser.value.set_files(str(VIDEO_FIXTURE))
-    line = cli.wait_for(rf"run \d+: video {VIDEO_FIXTURE.name} from frame 0, .*")
-    assert "1240×376" in line and "student.py started again" in line
-    tab(page, "Status")
-    expect(page.get_by_text("Frame 40 of 40")).to_be_visible(timeout=60_000)
-    expect(page.get_by_text("Student code running")).to_be_visible()
-    tab(page, "Console")
-    console = console_text(page)
-    assert "image size changed" not in console and "Traceback" not in console.split(line[:20])[-1]
-    page.screenshot(path=str(tmp_path / "upload.png"))
+def test_an_upload_mid_run_restarts_the_reference_with_the_new_size(browser, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """A runtime of its own (a failure here must not come from, or leave, the session's state)."""
+    student = tmp_path / "student.py"
+    student.write_text(REFERENCE.read_text())
+    bag = kitti_to_bag(KITTI_FIXTURE, tmp_path / "bag", frames=BAG_FRAMES)
+    cli = Cli("run", student, "--bag", bag, "--port", free_port())
+    context = browser.new_context(viewport={"width": 1280, "height": 900})
+    try:
+        url = cli.wait_for(r"http://127\.0\.0\.1:\d+")
+        page = context.new_page()
+        page.goto(url)
+        tab(page, "Status")
+        expect(page.get_by_text("Student code running")).to_be_visible()
+        expect(page.get_by_text(re.compile(r"ATE RMSE \d"))).to_be_visible()
+        tab(page, "Controls")
+        with page.expect_file_chooser() as chooser:
+            page.get_by_role("button", name="Upload video").click()
+        chooser.value.set_files(str(VIDEO_FIXTURE))
+        line = cli.wait_for(rf"run \d+: video {VIDEO_FIXTURE.name} from frame 0, .*")
+        assert "1240×376" in line and "student.py started again" in line
+        tab(page, "Status")
+        expect(page.get_by_text("Frame 40 of 40")).to_be_visible(timeout=60_000)
+        expect(page.get_by_text("Student code running")).to_be_visible()
+        tab(page, "Console")
+        console = console_text(page)
+        assert "image size changed" not in console and "Traceback" not in console.split(line[:20])[-1]
+        page.screenshot(path=str(tmp_path / "upload.png"))
+    finally:
+        context.close()
+        assert cli.stop() in (0, 130, -15), "".join(cli.output)

@@ -108,14 +108,20 @@ MAX_DOMAIN_ID = 232
 """The largest domain whose Fast DDS ports fit in 16 bits."""
 PRIVATE_DOMAINS = range(1, 102)
 """Where ``private_domain`` looks: the ids whose ports stay below Linux's ephemeral range (32768
-and up), as ``grade``'s leases do (``evaluation/grade.py``), sharing their lock files."""
+and up)."""
 LOCK_DIR = Path(tempfile.gettempdir()) / "visual-odom-domains"
-"""Lock files of the domains held by visual-odom processes (``grade`` uses the same)."""
-_PARTICIPANTS_CHECKED = 4
+"""Lock files of the domains held by visual-odom processes (each ``eval``, ``grade``'s runs, a
+test session)."""
+_PARTICIPANTS_CHECKED = 32
+"""Participants per domain whose ports ``domain_in_use`` tries: the first ones may have left
+while a later one stays."""
 
 
 def domain_in_use(domain: int) -> bool:
-    """Some DDS participant on this host holds one of the first unicast ports of ``domain``."""
+    """Some DDS participant on this host holds one of the first unicast ports of ``domain``.
+
+    Instant and certain, where listening for other nodes took 0.005–3 s (the 3 s when a
+    discovery announcement was missed), so a short listen let a busy domain through."""
     for participant in range(_PARTICIPANTS_CHECKED):
         metatraffic = _PORT_BASE + _DOMAIN_GAIN * domain + 10 + _PARTICIPANT_GAIN * participant
         for port in (metatraffic, metatraffic + 1):

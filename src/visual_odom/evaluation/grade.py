@@ -1,8 +1,8 @@
 """``visual-odom grade``: every solution on every bag, as ``eval`` runs them, in parallel.
 
-Each run is one ``visual-odom eval`` child process on a ROS_DOMAIN_ID of its own: held by a lock
-file for the run's length (so two graders on one machine never share one) and probed first for
-nodes of anyone else (so no foreign node talks into a run). A run that crashes, hangs, publishes
+Each run is one ``visual-odom eval`` child process, which takes a ROS_DOMAIN_ID of its own as
+every ``eval`` does (``bus.dds.private_domain``: probed for anyone else's nodes, then held by a lock
+file for the run's length, so two runs on one machine never share one). A run that crashes, hangs, publishes
 nothing or part of the frames gets a row saying so; it never stops the others. Interrupting the
 grade (Ctrl-C, SIGTERM) stops every child with SIGTERM, which ends its student process and frees
 its shared memory as ``eval`` does on Ctrl-C.
@@ -11,29 +11,20 @@ its shared memory as ``eval`` does on Ctrl-C.
 from __future__ import annotations
 
 import ctypes
-import fcntl
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
-import tempfile
 import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, NamedTuple
 
-from ..errors import VisualOdomError
 from ..progress import PLAIN_LINE
 from .scoring import DEVKIT_KEYS, METRIC_KEYS
 from .solutions import Solution
 
-DOMAIN_IDS = range(1, 102)
-"""Domain IDs ROS 2 maps to UDP ports without clashing with Linux's ephemeral ports."""
-DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "visual-odom-domains"
-PARTICIPANTS_CHECKED = 32
-"""Participants per domain whose discovery port ``domain_in_use`` tries."""
 STOP_GRACE_S = 15.0
 """After SIGTERM, how long a run may take to stop its student before it is killed."""
 DEFAULT_TIMEOUT_S = 300.0
@@ -140,53 +131,6 @@ def sort_key(row: dict[str, object]) -> tuple[int, float, str, str]:
     )
 
 
-# --- domains
-def domain_in_use(domain: int) -> bool:
-    """Some DDS participant is on ``domain`` on this host: one of the unicast discovery ports
-    that ROS 2's port mapping gives its first participants (7410 + 250·domain + 2·k) is bound.
-    Instant and certain, where listening for other nodes took 0.005–3 s (the 3 s when a
-    discovery announcement was missed), so a short listen let a busy domain through."""
-    for participant in range(PARTICIPANTS_CHECKED):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            try:
-                probe.bind(("0.0.0.0", 7410 + 250 * domain + 2 * participant))
-            except OSError:
-                return True
-    return False
-
-
-class DomainLease:
-    """A ROS_DOMAIN_ID held by a lock file until ``release``; none that another grader holds, that
-    this process uses, or that any participant on this host is on."""
-
-    def __init__(self, exclude: Sequence[int] = ()) -> None:
-        DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-        own = os.environ.get("ROS_DOMAIN_ID", "0")
-        excluded = {*exclude, int(own) if own.isdigit() else 0}
-        start = os.getpid() % len(DOMAIN_IDS)  # graders started together try different ones first
-        for offset in range(len(DOMAIN_IDS)):
-            domain = DOMAIN_IDS[(start + offset) % len(DOMAIN_IDS)]
-            if domain in excluded:
-                continue
-            handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "a")  # noqa: SIM115 (held until release)
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                handle.close()
-                continue
-            if domain_in_use(domain):
-                handle.close()
-                continue
-            self.domain, self._handle = domain, handle
-            return
-        raise VisualOdomError(
-            "no free ROS_DOMAIN_ID (1–101) for a run: stop other ROS 2 sessions or use fewer --jobs"
-        )
-
-    def release(self) -> None:
-        self._handle.close()
-
-
 # --- running one job
 def _end_with_parent() -> None:
     """In the child: SIGTERM when the grader dies, even by SIGKILL (Linux's PR_SET_PDEATHSIG)."""
@@ -210,18 +154,14 @@ class Runner:
         job.run_dir.mkdir(parents=True, exist_ok=True)
         record_path = job.run_dir / "record.json"
         record_path.unlink(missing_ok=True)
-        lease = DomainLease()
-        try:
-            outcome = self._run_child(job, lease.domain, record_path)
-        finally:
-            lease.release()
+        outcome = self._run_child(job, record_path)
         record = None
         if record_path.is_file():
             data = json.loads(record_path.read_text())
             record = RunRecord(**data)
         return row_of(job, record, outcome, self.timeout_s, self.out)
 
-    def _run_child(self, job: Job, domain: int, record_path: Path) -> Outcome:
+    def _run_child(self, job: Job, record_path: Path) -> Outcome:
         command = [
             sys.executable,
             "-m",
@@ -238,7 +178,7 @@ class Runner:
             "--record-json",
             str(record_path),
         ]
-        env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
         env.pop("COLUMNS", None)
         self.frames_done[job] = 0
         error_line: list[str] = []
