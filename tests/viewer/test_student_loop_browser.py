@@ -27,6 +27,7 @@ from playwright.sync_api import expect
 from conftest import KITTI_FIXTURE, VIDEO_FIXTURE
 from visual_odom.bagtools import kitti_to_bag
 from visual_odom.bundled import REFERENCE
+from visual_odom.bus.dds import private_domain
 
 BAG_FRAMES = 30
 TIMEOUT_MS = 30_000
@@ -56,13 +57,16 @@ def student_code(version: int, delay: float = 0.0, scale: float = 1.0, crash_at:
 class Cli:
     """``visual-odom run`` in a child process; its output (stdout and stderr) is kept."""
 
-    def __init__(self, *args: object) -> None:
+    def __init__(self, *args: object, domain: int | None = None) -> None:
+        env = os.environ.copy()
+        if domain is not None:  # beside the session's runtime, which holds this session's domain
+            env["ROS_DOMAIN_ID"] = str(domain)
         self.process = subprocess.Popen(
             [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
-            env=os.environ.copy(),
+            env=env,
         )
         self.lines: queue.Queue[str] = queue.Queue()
         self.output: list[str] = []
@@ -118,7 +122,7 @@ def session(tmp_path_factory: pytest.TempPathFactory, student_file: Path) -> Ite
         yield cli, url
     finally:
         code = cli.stop()
-        assert code in (0, 130, -15), "".join(cli.output)
+        assert code in (0, 1, 130, -15), "".join(cli.output)  # 1: the last student crashed, and it says so
 
 
 @pytest.fixture(scope="module")
@@ -252,7 +256,7 @@ def test_an_upload_mid_run_restarts_the_reference_with_the_new_size(browser, tmp
     student = tmp_path / "student.py"
     student.write_text(REFERENCE.read_text())
     bag = kitti_to_bag(KITTI_FIXTURE, tmp_path / "bag", frames=BAG_FRAMES)
-    cli = Cli("run", student, "--bag", bag, "--port", free_port())
+    cli = Cli("run", student, "--bag", bag, "--port", free_port(), domain=private_domain())
     context = browser.new_context(viewport={"width": 1280, "height": 900})
     try:
         url = cli.wait_for(r"http://127\.0\.0\.1:\d+")
