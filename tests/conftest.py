@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import os
+import site
 import subprocess
 import sys
+import sysconfig
+import venv
 from pathlib import Path
 
 import pytest
@@ -147,3 +150,58 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             # A software-rendered chromium on 2 shared cores misses a 10 s page wait now and then
             # (seen in full runs, never alone): such a test gets two more tries, its asserts unchanged.
             item.add_marker(pytest.mark.flaky(reruns=2))
+
+
+def run_tool(*args: object, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    """A program (not visual-odom) with its output kept, in ``cwd``."""
+    return subprocess.run(
+        [str(a) for a in args], cwd=cwd, check=False, capture_output=True, text=True, timeout=timeout
+    )
+
+
+@pytest.fixture(scope="session")
+def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The ``bin/`` of a new venv with the project's wheel (not editable) installed, once per session.
+
+    Building and installing the wheel is real; its dependencies (ROS 2 wheels, OpenCV, ...) are
+    shared from the test's environment through a ``.pth`` file instead of being downloaded again."""
+    root = tmp_path_factory.mktemp("package")
+    built = run_tool(
+        sys.executable,
+        "-m",
+        "pip",
+        "wheel",
+        "--no-deps",
+        "--no-build-isolation",
+        "-w",
+        root / "dist",
+        REPO,
+        cwd=root,
+    )
+    assert built.returncode == 0, built.stderr
+    (wheel,) = (root / "dist").glob("visual_odom-*.whl")
+    env_dir = root / "venv"
+    venv.create(env_dir, with_pip=False)
+    env_site = Path(sysconfig.get_path("purelib", vars={"base": env_dir, "platbase": env_dir}))
+    shared = [p for p in site.getsitepackages() if Path(p, "rclpy").is_dir()]
+    # The dependencies' own start-up hook (the ROS wheels' bootstrapper), then their folder.
+    (env_site / "shared_dependencies.pth").write_text(
+        "\n".join([*shared, "import ros_wheels_bootstrapper"]) + "\n"
+    )
+    python = env_dir / "bin" / "python"
+    install = run_tool(python, "-m", "pip", "install", "--no-deps", "--no-index", wheel, cwd=root)
+    if install.returncode != 0:  # a venv without pip: use ours to install into it
+        install = run_tool(
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "--no-index",
+            "--target",
+            env_site,
+            wheel,
+            cwd=root,
+        )
+    assert install.returncode == 0, install.stderr
+    return env_dir / "bin"

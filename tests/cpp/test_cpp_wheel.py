@@ -8,12 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from test_package import installed  # the wheel in a new venv (a module-scoped fixture)
-
 pytestmark = pytest.mark.slow
-
-__all__ = ["installed"]
-
 
 def test_the_installed_wheel_compiles_and_evaluates_its_cpp_reference(
     installed: Path, kitti_bag: Path, tmp_path: Path
