@@ -8,6 +8,7 @@ import subprocess
 import sys
 import sysconfig
 import venv
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -27,6 +28,16 @@ KITTI_FIXTURE = FIXTURES / "kitti00_100f"
 VIDEO_FIXTURE = FIXTURES / "kitti00_40f.mp4"
 SHARED_DATA = REPO.parent / "shared" / "data"
 """The project's shared data (read-only, beside the repository; absent in a bare clone)."""
+
+
+@pytest.fixture(scope="session", autouse=True)
+def cpp_build_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """One C++ build cache for the session (children inherit it): the HAL and rclcpp subset
+    compile once, and nothing is written to the user's ``~/.cache``."""
+    cache = tmp_path_factory.mktemp("cpp-cache")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("VISUAL_ODOM_CACHE", str(cache))
+        yield cache
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,6 @@ import os
 import re
 import subprocess
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -18,15 +17,6 @@ from visual_odom.bundled import EXERCISES
 from visual_odom.cpp import build_student
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module", autouse=True)
-def build_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    """A build cache of this module's own (children inherit it): the first build is a cold one."""
-    cache = tmp_path_factory.mktemp("cpp-cache")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("VISUAL_ODOM_CACHE", str(cache))
-        yield cache
 
 
 def _tum(path: Path) -> np.ndarray:
@@ -452,7 +442,7 @@ def test_the_cpp_topics_are_those_of_topics_py(tmp_path: Path) -> None:
 
 
 def test_the_viewer_run_of_a_cpp_file_stops_cleanly(
-    kitti_bag: Path, tmp_path: Path, build_cache: Path
+    kitti_bag: Path, tmp_path: Path, cpp_build_cache: Path
 ) -> None:
     student = tmp_path / "exercise.cpp"
     student.write_text((EXERCISES / "template.cpp").read_text())
@@ -460,11 +450,11 @@ def test_the_viewer_run_of_a_cpp_file_stops_cleanly(
     try:
         assert runner.stdout is not None
         assert any(line.startswith("visual-odom viewer: http://127.0.0.1:") for line in runner.stdout)
-        assert wait_until(lambda: bool(_binaries_running_from(build_cache)), timeout=60)
+        assert wait_until(lambda: bool(_binaries_running_from(cpp_build_cache)), timeout=60)
     finally:
         code, _, err = stop_cli(runner)
     assert code == 0, err
-    assert _binaries_running_from(build_cache) == []  # the student's binary stopped with the runtime
+    assert _binaries_running_from(cpp_build_cache) == []  # the student's binary stopped with the runtime
 
 
 def _binaries_running_from(folder: Path) -> list[int]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import subprocess
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -98,13 +97,10 @@ int main(int argc, char** argv) {
 
 
 @pytest.fixture(scope="module")
-def program(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    cache = tmp_path_factory.mktemp("cpp-cache")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("VISUAL_ODOM_CACHE", str(cache))
-        source = tmp_path_factory.mktemp("subset") / "subset.cpp"
-        source.write_text(PROGRAM)
-        yield build_student(source, on_line=lambda _: None).executable
+def program(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    source = tmp_path_factory.mktemp("subset") / "subset.cpp"
+    source.write_text(PROGRAM)
+    return build_student(source, on_line=lambda _: None).executable
 
 
 def test_every_check_of_the_subset_passes(program: Path) -> None:
