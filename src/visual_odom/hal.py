@@ -39,6 +39,8 @@ from .types import ns_to_stamp
 
 _GT_WAIT_S = 0.2
 _CAMERA_INFO_WAIT_S = 5.0
+_CAMERA_INFO_RUNTIME_WAIT_S = 30.0
+"""Longer, when the runtime's camera_info writer is in the graph: it is coming."""
 _POLL_WAIT_S = 0.001
 _DELIVERY_WAIT_S = 2.0
 _FRAME_NUMBERS_KEPT = 2000
@@ -236,12 +238,23 @@ class HalClient:
         return None if xyz is None else list(xyz)
 
     def camera_matrix(self) -> np.ndarray:
+        def known() -> bool:
+            return self._camera_matrix is not None
+
         with self._lock:
-            if not self._lock.wait_for(lambda: self._camera_matrix is not None, timeout=_CAMERA_INFO_WAIT_S):
-                raise HalError(
-                    f"no camera intrinsics on {topics.CAMERA_INFO.name}: start your file with "
-                    "`visual-odom run` (or run `visual-odom serve`) so the runtime publishes them"
-                )
+            found = self._lock.wait_for(known, timeout=_CAMERA_INFO_WAIT_S)
+        if not found and self._node.count_publishers(topics.CAMERA_INFO.name) > 0:
+            # A runtime publishes them (its writer is in the graph) and its latched message has
+            # not come yet: on 2 loaded cores a student started after a source switch took over
+            # 5 s and crashed here, beside a runtime that was serving it.
+            with self._lock:
+                found = self._lock.wait_for(known, timeout=_CAMERA_INFO_RUNTIME_WAIT_S)
+        if not found:
+            raise HalError(
+                f"no camera intrinsics on {topics.CAMERA_INFO.name}: start your file with "
+                "`visual-odom run` (or run `visual-odom serve`) so the runtime publishes them"
+            )
+        with self._lock:
             return self._camera_matrix.copy()  # type: ignore[union-attr]
 
     def show_image(self, image: object) -> None:
