@@ -22,32 +22,39 @@ _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.03)
 
 
 class Tracks(NamedTuple):
-    """Corner positions (N×2 float32 pixels) in the keyframe and in the latest frame, and each
+    """Corner positions (N×2 float32 pixels) in the keyframe and in the latest frame; each
     corner's 3D position (N×3, keyframe optical frame, in units of the motion that brought the
-    odometry to the keyframe; NaN until a motion triangulated it)."""
+    odometry to the keyframe; NaN until a motion triangulated it); and where the corner was
+    first seen: that keyframe's optical centre and the ray through the corner (N×3 each, in the
+    odometry's own frame: camera 0's optical frame, in the unit of the first motion)."""
 
     keyframe: np.ndarray
     latest: np.ndarray
     structure: np.ndarray
+    anchor_centre: np.ndarray
+    anchor_ray: np.ndarray
 
     @classmethod
     def empty(cls) -> Tracks:
-        return cls(np.empty((0, 2), np.float32), np.empty((0, 2), np.float32), np.empty((0, 3)))
+        none = np.empty((0, 3))
+        return cls(np.empty((0, 2), np.float32), np.empty((0, 2), np.float32), none, none, none)
 
     @property
     def size(self) -> int:
         return len(self.latest)
 
     def select(self, keep: np.ndarray) -> Tracks:
-        return Tracks(self.keyframe[keep], self.latest[keep], self.structure[keep])
+        return Tracks(*(column[keep] for column in self))
 
-    def added(self, corners: np.ndarray) -> Tracks:
-        """These tracks and new ``corners`` of the latest frame (not triangulated yet)."""
-        unknown = np.full((len(corners), 3), np.nan)
+    def added(self, corners: np.ndarray, centre: np.ndarray, rays: np.ndarray) -> Tracks:
+        """These tracks and new ``corners`` of the latest frame (not triangulated yet), seen
+        from the optical centre ``centre`` (3) along ``rays`` (N×3), in the odometry's frame."""
         return Tracks(
             np.vstack([self.keyframe, corners]),
             np.vstack([self.latest, corners]),
-            np.vstack([self.structure, unknown]),
+            np.vstack([self.structure, np.full((len(corners), 3), np.nan)]),
+            np.vstack([self.anchor_centre, np.broadcast_to(centre, (len(corners), 3))]),
+            np.vstack([self.anchor_ray, rays]),
         )
 
 
@@ -143,7 +150,13 @@ def _spread(
 def track_corners(
     previous: np.ndarray, current: np.ndarray, tracks: Tracks, params: OdometryParams
 ) -> Tracks:
-    """The tracks found again in ``current``: pyramidal LK forwards, then backwards as a check."""
+    """The tracks found again in ``current``: pyramidal LK forwards, then backwards as a check.
+
+    The backward pass starts where a consistent track must land, its position in ``previous``,
+    so it searches the full-resolution image only (no pyramid): a forward error beyond the LK
+    window does not come back within ``fb_threshold`` either. That took ~1 ms off a frame (of
+    ~8); the figures of the README table moved by up to ±0.01 m, both ways.
+    """
     if not tracks.size:
         return tracks
     window, levels = (params.lk_window, params.lk_window), params.lk_levels
@@ -151,8 +164,9 @@ def track_corners(
         previous, current, tracks.latest, None, winSize=window, maxLevel=levels, criteria=_LK_CRITERIA
     )
     backward, status_back, _ = cv2.calcOpticalFlowPyrLK(
-        current, previous, forward, None, winSize=window, maxLevel=levels, criteria=_LK_CRITERIA
-    )
+        current, previous, forward, tracks.latest.copy(), winSize=window, maxLevel=0,
+        criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+    )  # fmt: skip
     height, width = current.shape
     keep = (
         (status.ravel() == 1)
@@ -160,4 +174,4 @@ def track_corners(
         & (np.linalg.norm(backward - tracks.latest, axis=1) < params.fb_threshold)
         & np.all((forward >= 0) & (forward <= np.array([width - 1, height - 1])), axis=1)
     )
-    return Tracks(tracks.keyframe[keep], forward[keep], tracks.structure[keep])
+    return tracks.select(keep)._replace(latest=forward[keep])

@@ -6,9 +6,15 @@ the images it is given (``OdometryParams``).
 Per frame: track the corners alive since the previous frame (pyramidal LK with a
 forward-backward check). If the tracks barely moved since the keyframe, skip the frame: that
 parallax cannot tell translation from noise. Otherwise estimate the essential matrix between
-keyframe and frame, recover the pose, keep the inlier tracks, make the frame the keyframe and
-top its corners up where buckets emptied. Tracks thus live across keyframes; corners are only
-added at keyframes, where a new corner's keyframe position is the position it was found at.
+keyframe and frame, recover the pose, refine it on the tracks triangulated since they were
+first seen (``_refine.py``), keep the inlier tracks, make the frame the keyframe and top its
+corners up where buckets emptied. Tracks thus live across keyframes; corners are only added at
+keyframes, where a new corner's keyframe position is the position it was found at.
+
+The odometry keeps its own chain of keyframe poses (camera 0's optical frame, in the unit of
+its first motion, restarted when it gets lost): where each corner was first seen is recorded
+in it. The relative scale it reports stays the depth ratio of the tracks both motions
+triangulated (the ground-plane scale's input, as tested); the chain takes the refined length.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from ..errors import OdometryError
 from ..types import CameraIntrinsics
 from ._features import Tracks, detect_corners, track_corners
 from ._motion import estimate_motion, normalize
+from ._refine import rays, refine_pose, triangulate_midpoints
 from ._types import MotionEstimate, OdometryParams
 
 
@@ -71,6 +78,7 @@ class MotionTracker:
         self._previous: np.ndarray | None = None
         self._tracks = Tracks.empty()
         self._detected = 0
+        self._pose, self._length = np.eye(4), 1.0
 
     def process(self, image: np.ndarray) -> MotionEstimate:
         """Motion of this image's camera since the keyframe (H×W gray or H×W×3 BGR uint8)."""
@@ -108,18 +116,29 @@ class MotionTracker:
         keyframe, self._keyframe = self._keyframe, self._frame
         kept = tracks.select(motion.inliers)
         relative_scale = _relative_scale(kept.structure, motion.points, self.params)
+        rotation, direction = motion.rotation, motion.direction
+        # This motion in the chain's unit: the depth ratio, or the previous length without one.
+        length = self._length * (relative_scale if np.isfinite(relative_scale) else 1.0)
+        refined = None
+        if self.params.map_refinement:
+            refined = self._refine_on_map(kept, rotation, length * direction)
+        if refined is not None and np.linalg.norm(refined[1]) > 0:
+            rotation, translation = refined
+            length = float(np.linalg.norm(translation))
+            direction = translation / length
+        self._pose, self._length = self._pose @ _transform(rotation, length * direction), length
         # The inliers, triangulated by this motion, in the new keyframe's frame (x = Rᵀ(p - c)).
         structure = np.where(
             motion.points[:, 2:] > 0, (motion.points - motion.direction) @ motion.rotation, np.nan
         )
-        self._tracks = Tracks(kept.latest, kept.latest, structure)
+        self._tracks = kept._replace(keyframe=kept.latest, structure=structure)
         if self._tracks.size < self.params.redetect_ratio * self._detected:
             self._add_corners(gray)
         return MotionEstimate(
             frame=self._frame,
             keyframe=keyframe,
-            rotation=motion.rotation,
-            direction=motion.direction,
+            rotation=rotation,
+            direction=direction,
             points=motion.points,
             relative_scale=relative_scale,
             num_matches=tracks.size,
@@ -128,6 +147,29 @@ class MotionTracker:
             keyframe_changed=True,
             motion_estimate_valid=True,
             got_lost=False,
+        )
+
+    def _refine_on_map(
+        self, tracks: Tracks, rotation: np.ndarray, translation: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The two-view motion refined on the ``tracks`` (inliers) triangulated from where they
+        were first seen and from the keyframe; None when too few could be."""
+        keyframe_rays = rays(normalize(tracks.keyframe, self.camera_matrix))
+        centre, orientation = self._pose[:3, 3], self._pose[:3, :3]
+        points, mapped = triangulate_midpoints(
+            tracks.anchor_centre, tracks.anchor_ray, centre, keyframe_rays @ orientation.T,
+            1.0 / self.params.max_depth,
+        )  # fmt: skip
+        if np.count_nonzero(mapped) < self.params.min_inliers:
+            return None
+        return refine_pose(
+            rotation,
+            translation,
+            keyframe_rays=keyframe_rays,
+            current_rays=rays(normalize(tracks.latest, self.camera_matrix)),
+            mapped=mapped,
+            points=(points[mapped] - centre) @ orientation,
+            min_points=self.params.min_inliers,
         )
 
     def _no_motion(
@@ -152,6 +194,7 @@ class MotionTracker:
     def _start_keyframe(self, gray: np.ndarray) -> bool:
         """Make this frame the keyframe with fresh corners; False if it has too few to track."""
         self._tracks = Tracks.empty()
+        self._pose, self._length = np.eye(4), 1.0  # a fresh start of the odometry's own frame
         self._add_corners(gray)
         if self._tracks.size < self.params.min_tracks:
             self._tracks = Tracks.empty()
@@ -161,7 +204,8 @@ class MotionTracker:
 
     def _add_corners(self, gray: np.ndarray) -> None:
         corners = detect_corners(gray, self._tracks.latest, self.params)
-        self._tracks = self._tracks.added(corners)
+        seen_along = rays(normalize(corners, self.camera_matrix)) @ self._pose[:3, :3].T
+        self._tracks = self._tracks.added(corners, self._pose[:3, 3], seen_along)
         self._detected = self._tracks.size
 
 
@@ -184,3 +228,10 @@ def _relative_scale(before: np.ndarray, now: np.ndarray, params: OdometryParams)
     if np.count_nonzero(common) < params.min_inliers:
         return float("nan")
     return float(np.exp(np.median(np.log(depth_before[common] / depth_now[common]))))
+
+
+def _transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """The 4×4 ``[R|t]``."""
+    transform = np.eye(4)
+    transform[:3, :3], transform[:3, 3] = rotation, translation
+    return transform

@@ -58,6 +58,11 @@ class OdometryParams:
     max_depth: float = 100.0
     """Relative scale: tracks triangulated farther than this many baselines (parallax under
     ~0.6°) do not count. At 50 the slow start of KITTI 07 (0.17 m a frame) had too few."""
+    map_refinement: bool = True
+    """Refine each two-view motion on the tracks triangulated from the keyframe where each was
+    first seen (a motion-only bundle adjustment, ``_refine.py``). ATE Sim(3), gt scale,
+    Shi-Tomasi / FAST: KITTI 00 0.156 / 0.149 m without, 0.107 / 0.097 m with it; 07
+    0.050 / 0.040 m and 0.046 / 0.048 m; ~0.5 ms a frame."""
     min_tracks: int = 30
     min_inliers: int = 20
     """Fewer tracks, or fewer essential-matrix inliers, than this: the VO got lost."""
@@ -69,7 +74,7 @@ class OdometryParams:
             )
         for field in fields(self):
             value = getattr(self, field.name)
-            if not isinstance(value, str) and value <= 0:
+            if not isinstance(value, str | bool) and value <= 0:
                 raise OdometryError(f"OdometryParams.{field.name} must be positive, not {value}")
         if self.redetect_ratio > 1.0 or self.ransac_prob >= 1.0 or self.quality_level >= 1.0:
             raise OdometryError(
