@@ -9,7 +9,7 @@ nothing.
     .venv/bin/python bench/vo.py [--frames 300] [--data ../shared/data/kitti00_300f] [--detector fast]
 
 Times are medians of the wall-clock and of the thread's CPU time per frame (the CPU time is
-what a shared machine disturbs least). ``bench/vo_table.py`` prints the README's table.
+what a shared machine disturbs least), and the reference's means. ``bench/vo_table.py`` prints the README's table.
 """
 
 from __future__ import annotations
@@ -151,7 +151,8 @@ def main() -> None:
         unit_ate = metrics.ate_sim3_rmse_m(poses["unit"], truth)
         print(f"{name:<10} {median:>16.2f} {cpu:>7.2f} {gt_ate:>17.3f} m {unit_ate:>13.3f} m")
     print(
-        f"textbook / reference median time: {book_median / ref_median:.2f}× (CPU {book_cpu / ref_cpu:.2f}×)"
+        f"textbook / reference median time: {book_median / ref_median:.2f}× (CPU {book_cpu / ref_cpu:.2f}×); "
+        f"reference mean {np.mean(reference_ms):.2f} ms/frame (CPU {np.mean(reference_cpu_ms):.2f})"
     )
 
     ground = np.array(reference["ground"])
