@@ -9,7 +9,8 @@ nothing.
     .venv/bin/python bench/vo.py [--frames 300] [--data ../shared/data/kitti00_300f] [--detector fast]
 
 Times are medians of the wall-clock and of the thread's CPU time per frame (the CPU time is
-what a shared machine disturbs least), and the reference's means. ``bench/vo_table.py`` prints the README's table.
+what a shared machine disturbs least), and the reference's means. ``bench/vo_table.py`` prints
+the README's table.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ pose (so that neither wins by its count or its unit), residuals beyond 3σ left 
 
 Measured on the README table's runs (gt scale, ATE Sim(3), Shi-Tomasi / FAST): KITTI 00
 (300 frames) 0.156 / 0.149 m without, 0.107 / 0.097 m with it; KITTI 07 (160 frames)
-0.050 / 0.040 m and 0.046 / 0.048 m. ~0.5 ms a frame. Counting the mapped tracks' epipolar
+0.050 / 0.040 m and 0.046 / 0.048 m. ~0.6 ms a frame. Counting the mapped tracks' epipolar
 distances as well (twice) gave 0.118 / 0.105 and 0.054 / 0.040 m (with the old backward check).
 A full sliding-window bundle adjustment (poses and points of the last 5-10 keyframes, scipy,
 offline) did less: 00 0.125-0.131 m, 07 0.049 / 0.034 m, at tens of ms a frame.

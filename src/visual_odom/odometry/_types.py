@@ -62,7 +62,7 @@ class OdometryParams:
     """Refine each two-view motion on the tracks triangulated from the keyframe where each was
     first seen (a motion-only bundle adjustment, ``_refine.py``). ATE Sim(3), gt scale,
     Shi-Tomasi / FAST: KITTI 00 0.156 / 0.149 m without, 0.107 / 0.097 m with it; 07
-    0.050 / 0.040 m and 0.046 / 0.048 m; ~0.5 ms a frame."""
+    0.050 / 0.040 m and 0.046 / 0.048 m; ~0.6 ms a frame."""
     min_tracks: int = 30
     min_inliers: int = 20
     """Fewer tracks, or fewer essential-matrix inliers, than this: the VO got lost."""
