@@ -3,17 +3,22 @@
 from __future__ import annotations
 
 import os
+import site
 import subprocess
 import sys
+import sysconfig
+import venv
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-# Before anything imports rclpy: this session's traffic stays on its own domain and on this host.
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("VISUAL_ODOM_TEST_DOMAIN", str(1 + os.getpid() % 100))
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+from visual_odom.bus.dds import configure_middleware, private_domain
 
-from visual_odom.bus.dds import configure_middleware
+# Before anything imports rclpy: this session's traffic stays on its own domain (held for the
+# session, so another test run, an eval or a grade job on this host cannot pick it) and on this host.
+os.environ["ROS_DOMAIN_ID"] = os.environ.get("VISUAL_ODOM_TEST_DOMAIN") or str(private_domain())
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 configure_middleware()
 
@@ -23,6 +28,16 @@ KITTI_FIXTURE = FIXTURES / "kitti00_100f"
 VIDEO_FIXTURE = FIXTURES / "kitti00_40f.mp4"
 SHARED_DATA = REPO.parent / "shared" / "data"
 """The project's shared data (read-only, beside the repository; absent in a bare clone)."""
+
+
+@pytest.fixture(scope="session", autouse=True)
+def cpp_build_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """One C++ build cache for the session (children inherit it): the HAL and rclcpp subset
+    compile once, and nothing is written to the user's ``~/.cache``."""
+    cache = tmp_path_factory.mktemp("cpp-cache")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("VISUAL_ODOM_CACHE", str(cache))
+        yield cache
 
 
 @pytest.fixture(scope="session")
@@ -146,3 +161,58 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             # A software-rendered chromium on 2 shared cores misses a 10 s page wait now and then
             # (seen in full runs, never alone): such a test gets two more tries, its asserts unchanged.
             item.add_marker(pytest.mark.flaky(reruns=2))
+
+
+def run_tool(*args: object, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    """A program (not visual-odom) with its output kept, in ``cwd``."""
+    return subprocess.run(
+        [str(a) for a in args], cwd=cwd, check=False, capture_output=True, text=True, timeout=timeout
+    )
+
+
+@pytest.fixture(scope="session")
+def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The ``bin/`` of a new venv with the project's wheel (not editable) installed, once per session.
+
+    Building and installing the wheel is real; its dependencies (ROS 2 wheels, OpenCV, ...) are
+    shared from the test's environment through a ``.pth`` file instead of being downloaded again."""
+    root = tmp_path_factory.mktemp("package")
+    built = run_tool(
+        sys.executable,
+        "-m",
+        "pip",
+        "wheel",
+        "--no-deps",
+        "--no-build-isolation",
+        "-w",
+        root / "dist",
+        REPO,
+        cwd=root,
+    )
+    assert built.returncode == 0, built.stderr
+    (wheel,) = (root / "dist").glob("visual_odom-*.whl")
+    env_dir = root / "venv"
+    venv.create(env_dir, with_pip=False)
+    env_site = Path(sysconfig.get_path("purelib", vars={"base": env_dir, "platbase": env_dir}))
+    shared = [p for p in site.getsitepackages() if Path(p, "rclpy").is_dir()]
+    # The dependencies' own start-up hook (the ROS wheels' bootstrapper), then their folder.
+    (env_site / "shared_dependencies.pth").write_text(
+        "\n".join([*shared, "import ros_wheels_bootstrapper"]) + "\n"
+    )
+    python = env_dir / "bin" / "python"
+    install = run_tool(python, "-m", "pip", "install", "--no-deps", "--no-index", wheel, cwd=root)
+    if install.returncode != 0:  # a venv without pip: use ours to install into it
+        install = run_tool(
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "--no-index",
+            "--target",
+            env_site,
+            wheel,
+            cwd=root,
+        )
+    assert install.returncode == 0, install.stderr
+    return env_dir / "bin"
