@@ -45,7 +45,7 @@ def test_a_compile_error_shows_in_the_page_and_saving_the_fixed_file_runs_it(
         page.get_by_text("Visual odometry").wait_for()
         page.get_by_role("tab", name="Console").click()
         expect(page.get_by_text(re.compile(r"exercise\.cpp:3:\d+: error"))).to_be_visible(timeout=TIMEOUT_MS)
-        page.get_by_role("tab", name="Status").click()
+        page.get_by_role("tab", name="Timeline").click()  # the status sits above the tabs; errors here
         expect(page.get_by_text(re.compile(r"Student code could not start"))).to_be_visible(
             timeout=TIMEOUT_MS
         )
