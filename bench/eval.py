@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = REPO.parent.parent / "shared" / "data" / "kitti00_300f"
+DEFAULT_DATA = REPO.parent / "shared" / "data" / "kitti00_300f"
 FIXTURE = REPO / "fixtures" / "kitti00_100f"
 
 
