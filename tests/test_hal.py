@@ -172,7 +172,10 @@ def test_live_input_decodes_every_encoding_and_skips_bad_ones(tmp_path: Path, ro
             ),
             30,
         )
-        for k, encoding in enumerate(["yuv422", *ENCODINGS, "yuv422"]):
+        # Two undecodable frames after the link is up both ways, each followed by a good frame
+        # whose estimate says the bad one before it was taken (one writer's messages stay in order).
+        sequence = [*ENCODINGS, "yuv422", "mono8", "yuv422", "rgb8"]
+        for k, encoding in enumerate(sequence):
             stamp = 1_000_000_000 * (k + 1)
             message = _image(encoding, stamp, value=40 + k)
             if encoding == "yuv422":
