@@ -52,17 +52,20 @@ def breakdown(bag: Path) -> None:
     runtime = Runtime(source, lockstep=True, student_path=REFERENCE, student_args=("--scale", "gt"))
     built = time.monotonic()
     # The steps of Runtime.start(), apart (private on purpose: this is what is being timed).
-    runtime._spin_thread.start()
+    runtime._spin_thread_start()
+    runtime.playback.start()  # held at frame 0 until the student listens
+    runtime._await_pass_start()
+    known = runtime._input_readers()
     assert runtime.student is not None
     runtime.student.start()
     spawned = time.monotonic()
-    while not runtime._student_listens():
+    while not runtime._listens(known):
         time.sleep(0.005)
     listening = time.monotonic()
     settle_s = runtime_module.DISCOVERY_SETTLE_S
-    runtime._wait_for_frame_subscriber()  # what is left of it once the student listens: the settle
+    runtime._settle(runtime._hold_token)  # the HAL handshake, at most the settle
     settled = time.monotonic()
-    runtime.playback.start()
+    runtime._end_hold(None)
     runtime.playback.finished.wait()
     played = time.monotonic()
     runtime.wait_for_estimate_of_last_frame(3.0)
