@@ -259,6 +259,9 @@ def test_skipped_frames_are_shown_prominently_past_a_few_percent() -> None:
     status = SourceStatus("bag kitti", "bag", 100, 300, 10.0, 1.0, False, False, False, True)
     assert skipped_banner(status) == ""
     assert "visual-odom-info" in skipped_banner(status._replace(frames_skipped=2))
+    one_early = status._replace(frames_skipped=1, frame_index=27)  # 4 %, but one frame
+    assert "visual-odom-info" in skipped_banner(one_early)
+    assert "visual-odom-warning" in skipped_banner(status._replace(frames_skipped=3, frame_index=27))
     warning = skipped_banner(status._replace(frames_skipped=25))
     assert "visual-odom-warning" in warning and "skipped 25 of 100 frames (25 %)" in warning
     assert "Lockstep" in warning

@@ -29,6 +29,9 @@ PLOT_POINTS = 1000
 """Most points sent per plot series; longer runs are thinned evenly."""
 SKIPPED_WARN_FRACTION = 0.03
 """Past this share of skipped frames the page warns, prominently: the estimate is not comparable."""
+SKIPPED_WARN_FRAMES = 3
+"""...and only from this many on: one frame missed early in a run (the demo's reference at its
+start-up, 1 of 27 frames) is not a slow student."""
 
 
 class Rates(NamedTuple):
@@ -151,7 +154,7 @@ def skipped_banner(status: SourceStatus) -> str:
         return ""
     share = skipped / sent
     text = f"Your code skipped {skipped} of {sent} frames ({100 * share:.0f} %)"
-    if share < SKIPPED_WARN_FRACTION:
+    if share < SKIPPED_WARN_FRACTION or skipped < SKIPPED_WARN_FRAMES:
         return banner_html("info", f"{text}: it was busy when they came.")
     return banner_html(
         "warning",
