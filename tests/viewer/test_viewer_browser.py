@@ -114,9 +114,13 @@ def test_an_uploaded_video_becomes_the_source(page) -> None:  # type: ignore[no-
     with page.expect_file_chooser() as chooser:
         page.get_by_role("button", name="Upload video").click()
     chooser.value.set_files(str(VIDEO_FIXTURE))
-    expect(page.get_by_text(f"Playing uploaded {VIDEO_FIXTURE.name}")).to_be_visible()
+    # A rerun's upload of the same file is kept as kitti00_40f-2.mp4. Viser's client sends the
+    # upload in acknowledged chunks; a software-rendered chromium on 2 cores took 25-30 s for
+    # these 2.3 MB, so the wait is longer than the page's default.
+    uploaded = re.escape(VIDEO_FIXTURE.stem) + r"(-\d+)?" + re.escape(VIDEO_FIXTURE.suffix)
+    expect(page.get_by_text(re.compile(f"Playing uploaded {uploaded}"))).to_be_visible(timeout=90_000)
     page.get_by_role("tab", name="Timeline").click()
-    expect(page.get_by_text(f"Source video {VIDEO_FIXTURE.name}")).to_be_visible()
+    expect(page.get_by_text(re.compile(f"Source video {uploaded}"))).to_be_visible()
     expect(page.get_by_text("of 40")).to_be_visible()
     expect(page.get_by_text("this source has no ground truth")).to_be_visible()
     before = image_sources(page)
