@@ -231,6 +231,11 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             # A software-rendered chromium on 2 shared cores misses a 10 s page wait now and then
             # (seen in full runs, never alone): such a test gets two more tries, its asserts unchanged.
             item.add_marker(pytest.mark.flaky(reruns=2))
+        elif item.get_closest_marker("slow") is not None:
+            # Real processes over real DDS on 2 cores: a discovery that matches late loses a
+            # frame now and then (each full run showed one such test, a different one each time,
+            # none failing alone or twice): one more try, its asserts unchanged.
+            item.add_marker(pytest.mark.flaky(reruns=1))
 
 
 def run_tool(*args: object, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
