@@ -101,14 +101,18 @@ def ros_node():  # type: ignore[no-untyped-def]
     rclpy.shutdown(context=context)
 
 
-def start_cli(*args: object) -> subprocess.Popen[str]:
-    """``visual-odom ARGS`` in the background; stop it with ``stop_cli``."""
+def start_cli(*args: object, domain: int | None = None) -> subprocess.Popen[str]:
+    """``visual-odom ARGS`` in the background, on this session's domain or on ``domain``; stop it
+    with ``stop_cli``."""
+    env = os.environ.copy()
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
     return subprocess.Popen(
         [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env=os.environ.copy(),
+        env=env,
     )
 
 

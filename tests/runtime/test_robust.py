@@ -13,7 +13,6 @@ import queue
 import re
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -21,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import KITTI_FIXTURE, run_cli
+from conftest import KITTI_FIXTURE, run_cli, start_cli
 from visual_odom.bundled import EXERCISES
 from visual_odom.bus.dds import private_domain
 
@@ -106,20 +105,6 @@ def test_two_evals_on_one_domain_leave_the_reference_score_unchanged(
     assert str(domains["reference"]) != os.environ["ROS_DOMAIN_ID"]
 
 
-def _start(*args: object, domain: int | None = None) -> subprocess.Popen[str]:
-    """``visual-odom ARGS`` in a child process, on this session's domain or on ``domain``."""
-    env = os.environ.copy()
-    if domain is not None:
-        env["ROS_DOMAIN_ID"] = str(domain)
-    return subprocess.Popen(
-        [sys.executable, "-m", "visual_odom.cli", *map(str, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
-
-
 def _wait_for_line(process: subprocess.Popen[str], pattern: str, timeout: float = 60) -> str:
     """Read the process's stdout until a line matches (the child prints as it goes)."""
     found: list[str] = []
@@ -140,7 +125,7 @@ def _wait_for_line(process: subprocess.Popen[str], pattern: str, timeout: float 
 
 
 def test_run_refuses_to_start_beside_another_runtime_on_its_domain(kitti_bag: Path, tmp_path: Path) -> None:
-    server = _start("serve", "--bag", kitti_bag, "--loop", "--port", 0)
+    server = start_cli("serve", "--bag", kitti_bag, "--loop", "--port", 0)
     try:
         _wait_for_line(server, r"visual-odom viewer: http://127\.0\.0\.1:\d+")
         result = run_cli("run", TEMPLATE, "--bag", kitti_bag, "--no-gui", "--out", tmp_path / "out")
@@ -172,7 +157,7 @@ def test_twenty_stops_by_signal_each_keep_their_three_files(kitti_bag: Path, tmp
         domain = domains.get()
         try:
             out = tmp_path / f"out{k}"
-            runner = _start(
+            runner = start_cli(
                 "run", student, "--bag", kitti_bag, "--loop", "--rate", "20", "--no-gui", "--out", out,
                 domain=domain,
             )
@@ -331,7 +316,7 @@ def _bag_with_images(path: Path, encoding: str | None) -> Path:
 
 
 def test_serve_takes_a_rate_beyond_the_page_slider(kitti_bag: Path) -> None:
-    server = _start("serve", "--bag", kitti_bag, "--rate", "20", "--port", 0)
+    server = start_cli("serve", "--bag", kitti_bag, "--rate", "20", "--port", 0)
     try:
         _wait_for_line(server, r"visual-odom viewer: http://")
     finally:
