@@ -12,8 +12,8 @@ alternately with ``--no-gui`` and with the viewer plus one headless chromium sho
 
 Each student logs when it takes a new frame, so throughput (frames per second over one pass)
 is measured where the student sees it, with no extra node on the bus. The measured pass is the
-second one (``--no-gui``) or one started from the page (Restart) once the browser shows frames
-(viewer), so start-up is left out and the whole pass is watched. Over that pass the runtime
+second one (``--no-gui``) or the first to start once the browser shows frames and its Timeline
+tab (viewer), so start-up is left out and the whole pass is watched. Over that pass the runtime
 process's own CPU time (user + system, from /proc; its student is a separate process) is divided
 by the frames: what the viewer, its timeline's frame store and hints included, costs the
 runtime. A software-rendered chromium on a shared 2-core machine competes for the same cores,
@@ -109,12 +109,13 @@ class Pass(NamedTuple):
     cpu_ms_per_frame: float
 
 
-def last_pass(log: Path) -> list[float]:
-    """Times the student took each frame of the newest pass (since the stamps last went back)."""
-    rows = [line.split() for line in log.read_text().splitlines() if line.strip()]
+def pass_times(log: Path, number: int) -> list[float]:
+    """Times the student took each frame of its ``number``-th pass (0-based; the stamps going
+    back start a pass)."""
+    rows = [line.split() for line in log.read_text().splitlines() if line.strip()] if log.exists() else []
     stamps, times = [int(r[0]) for r in rows], [float(r[1]) for r in rows]
-    start = max((i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1]), default=0)
-    return times[start:]
+    starts = [0] + [i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1]] + [len(stamps)]
+    return times[starts[number] : starts[number + 1]] if number + 1 < len(starts) else []
 
 
 def rate_hz(arrivals: list[float]) -> float:
@@ -164,9 +165,9 @@ def measure_pass(process: subprocess.Popen[str], log: Path, frames: int, begun: 
     first frame is in the log and again at its last frame."""
     wait_for_log(log, lambda rows: passes_done(log) > begun)
     cpu_start, first_rows = cpu_s(process.pid), len(log.read_text().splitlines())
-    wait_for_log(log, lambda rows: passes_done(log) > begun and len(last_pass(log)) >= frames)
+    wait_for_log(log, lambda rows: len(pass_times(log, begun)) >= frames or passes_done(log) > begun + 1)
     cpu_end, last_rows = cpu_s(process.pid), len(log.read_text().splitlines())
-    taken = last_pass(log)
+    taken = pass_times(log, begun)
     if len(taken) != frames:
         raise RuntimeError(f"the student took {len(taken)} of {frames} frames in the measured pass")
     return Pass(rate_hz(taken), 1000.0 * (cpu_end - cpu_start) / max(last_rows - first_rows, 1))
@@ -219,10 +220,9 @@ def run_with_gui(bag: Path, student: Path, log: Path, frames: int, browser) -> P
         page.set_default_timeout(120_000)
         page.goto(url)
         page.wait_for_function("() => document.querySelectorAll('img[src^=\"blob:\"]').length >= 2")
-        begun = passes_done(log)
-        page.get_by_role("tab", name="Controls").click()
-        page.get_by_role("button", name="Restart", exact=True).click()  # the watched pass
+        wait_for_log(log, lambda rows: len(rows) > 0)  # the student takes frames (not a placeholder)
         page.get_by_role("tab", name="Timeline").click()
+        begun = passes_done(log)  # the next pass (--loop) is the watched one
         measured = measure_pass(process, log, frames, begun=begun)
         page.close()
         return measured

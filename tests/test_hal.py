@@ -105,7 +105,8 @@ def test_debug_images_and_loop_rate_reach_the_bus(video_file: Path, tmp_path: Pa
     stamps = lambda: {stamp_to_ns(m.header.stamp.sec, m.header.stamp.nanosec) for m in debug}  # noqa: E731
     assert wait_until(lambda: last_stamp in stamps(), timeout=10)  # RELIABLE: the newest always arrives
     assert stamps() <= frame_stamps  # stamped with the frame they show
-    assert {m.encoding for m in debug} == {"mono8"} and debug[0].width == 1240
+    assert {m.encoding for m in debug} == {"mono8"}
+    assert (debug[0].width, debug[0].height) == (topics.DEBUG_IMAGE_WIDTH, 194)  # 1240×376, scaled
     assert rates and 20 < np.median(rates) <= 210
 
 

@@ -29,7 +29,7 @@ from std_msgs.msg import Float32
 
 from .bus import topics
 from .bus.dds import configure_middleware
-from .bus.images import decode_image, encode_image
+from .bus.images import decode_image, encode_image, fit_width
 from .bus.messages import pose_message
 from .bus.points import as_points, encode_cloud
 from .bus.truth import TruthBuffer
@@ -56,8 +56,8 @@ LOCKSTEP_ENV = "VISUAL_ODOM_LOCKSTEP"
 ``run --lockstep``) to the topics it writes, comma-separated: the HAL's readers match those
 before its writers exist, and ``Frequency.tick`` ends its sleep as soon as the next frame is there."""
 SHOWN_PIXELS = 1920 * 1080
-"""``showImage`` scales larger images down to this many pixels before they go on the bus: the
-viewer shows 640 wide, and 8000×8000 debug frames took the runtime to 1.67 GB."""
+"""``showImage`` scales images down to ``topics.DEBUG_IMAGE_WIDTH`` wide and, a tall one, to
+this many pixels before they go on the bus: 8000×8000 debug frames took the runtime to 1.67 GB."""
 
 
 class _SharedDefaultContext(Context):
@@ -112,6 +112,7 @@ class HalClient:
         self._debug_pub = topics.IMAGE_DEBUG.publisher(node)
         self._points_pub = topics.POINTS.publisher(node)
         self._rate_pub = topics.LOOP_RATE.publisher(node)
+        self._rate_published_at = -math.inf
         self._processing_pub = topics.PROCESSING_TIME.publisher(node)
         self._returned_at: float | None = None
         """``time.perf_counter()`` when getImage() returned a new frame; cleared by its estimate."""
@@ -258,7 +259,7 @@ class HalClient:
             return self._camera_matrix.copy()  # type: ignore[union-attr]
 
     def show_image(self, image: object) -> None:
-        display = fit_pixels(as_display_image(image), SHOWN_PIXELS)
+        display = fit_pixels(fit_width(as_display_image(image), topics.DEBUG_IMAGE_WIDTH), SHOWN_PIXELS)
         if self._debug_pub.get_subscription_count():  # 1.4 MB nobody would read: skip it
             self._debug_pub.publish(encode_image(display, self._stamp_ns(), topics.CAMERA_FRAME_ID))
 
@@ -295,7 +296,11 @@ class HalClient:
         return self._returned_stamp_ns if self._returned_stamp_ns is not None else time.time_ns()
 
     def publish_loop_rate(self, rate_hz: float) -> None:
-        self._rate_pub.publish(Float32(data=float(rate_hz)))
+        """At most once per ``topics.LOOP_RATE_PERIOD_S``."""
+        now = time.monotonic()
+        if now - self._rate_published_at >= topics.LOOP_RATE_PERIOD_S:
+            self._rate_published_at = now
+            self._rate_pub.publish(Float32(data=float(rate_hz)))
 
 
 def as_display_image(image: object) -> np.ndarray:

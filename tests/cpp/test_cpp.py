@@ -411,7 +411,8 @@ int main() {
                 q.durability == RMW_QOS_POLICY_DURABILITY_TRANSIENT_LOCAL ? "TRANSIENT_LOCAL" : "VOLATILE",
                 q.depth);
   }
-  std::printf("%s %s\n", visual_odom::topics::WORLD_FRAME_ID, visual_odom::topics::CAMERA_FRAME_ID);
+  std::printf("%s %s %d %g\n", visual_odom::topics::WORLD_FRAME_ID, visual_odom::topics::CAMERA_FRAME_ID,
+              visual_odom::topics::DEBUG_IMAGE_WIDTH, visual_odom::topics::LOOP_RATE_PERIOD_S);
 }
 """
 
@@ -438,7 +439,8 @@ def test_the_cpp_topics_are_those_of_topics_py(tmp_path: Path) -> None:
         if isinstance(t, topics.Topic)
     ]
     assert sorted(printed[:-1]) == sorted(python)
-    assert printed[-1] == f"{topics.WORLD_FRAME_ID} {topics.CAMERA_FRAME_ID}"
+    frames = f"{topics.WORLD_FRAME_ID} {topics.CAMERA_FRAME_ID}"
+    assert printed[-1] == f"{frames} {topics.DEBUG_IMAGE_WIDTH} {topics.LOOP_RATE_PERIOD_S:g}"
 
 
 def test_the_viewer_run_of_a_cpp_file_stops_cleanly(

@@ -10,6 +10,7 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
+
 def test_the_installed_wheel_compiles_and_evaluates_its_cpp_reference(
     installed: Path, kitti_bag: Path, tmp_path: Path
 ) -> None:

@@ -158,7 +158,16 @@ def test_twenty_stops_by_signal_each_keep_their_three_files(kitti_bag: Path, tmp
         try:
             out = tmp_path / f"out{k}"
             runner = start_cli(
-                "run", student, "--bag", kitti_bag, "--loop", "--rate", "20", "--no-gui", "--out", out,
+                "run",
+                student,
+                "--bag",
+                kitti_bag,
+                "--loop",
+                "--rate",
+                "20",
+                "--no-gui",
+                "--out",
+                out,
                 domain=domain,
             )
             _wait_for_line(runner, r"^frame \d+")

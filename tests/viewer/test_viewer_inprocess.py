@@ -141,6 +141,9 @@ class FakeControls:
     def add_console_listener(self, listener: Callable[[str], None]) -> None:
         self.listeners.append(listener)
 
+    def add_listener(self, listener: object) -> bool:
+        return False  # the tests publish frames, truth and estimates on the topics themselves
+
     def print(self, line: str) -> None:
         for listener in self.listeners:
             listener(line)
@@ -240,8 +243,10 @@ def under_test(shared_viewer: ViewerUnderTest) -> ViewerUnderTest:
         shared_viewer.controls.reset_status()  # no test depends on what an earlier one clicked
     # The viewer has taken that status (a source switched back empties the trajectories) ...
     wait_for(
-        lambda: "bag kitti00" in (text := shared_viewer.viewer.page_state().source_text)
-        and "Frames sent 42 of 100" in text,
+        lambda: (
+            "bag kitti00" in (text := shared_viewer.viewer.page_state().source_text)
+            and "Frames sent 42 of 100" in text
+        ),
         what="the viewer on the reset status",
     )
     shared_viewer.viewer.reset_trajectories()  # ... before they are emptied for this test

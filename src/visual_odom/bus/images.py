@@ -89,6 +89,17 @@ def decode_image(raw: bytes, *, writable: bool = True) -> tuple[int, np.ndarray]
     return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), image_to_bgr(msg, writable=writable)
 
 
+def fit_width(image: np.ndarray, width: int) -> np.ndarray:
+    """``image`` scaled down (same aspect) to at most ``width`` pixels wide; as is when narrower."""
+    height, current = image.shape[:2]
+    if current <= width:
+        return image
+    # Linear, not area: every frame is scaled (for the timeline's store), and INTER_AREA took
+    # 3–7.5 ms for a KITTI frame here against 0.3–0.6 ms; at half size the difference does not show.
+    size = (width, max(1, round(height * width / current)))
+    return cv2.resize(image, size, interpolation=cv2.INTER_LINEAR)
+
+
 def header(stamp_ns: int, frame_id: str) -> Any:
     """A rosbags ``std_msgs/msg/Header``, for the messages this project serializes itself."""
     sec, nanosec = ns_to_stamp(stamp_ns)

@@ -101,10 +101,17 @@ ESTIMATED_POINT = Topic("/webgui/estimated_point", PointStamped, RELIABLE_10)
 ESTIMATED_POSE = Topic("/webgui/estimated_pose", PoseStamped, RELIABLE_10)
 """Optional: the estimate's orientation too (``WebGUI.showEstimatedPose``), for rotation errors."""
 IMAGE_DEBUG = Topic("/webgui/image_debug", Image, RELIABLE_10)
+DEBUG_IMAGE_WIDTH = 640
+"""The HALs scale debug images down to this width before they go on the bus: the viewer shows
+(and keeps for its timeline) none wider, and a full KITTI frame is 4× the bytes to send and to
+take back, which cost the viewer's process more than drawing it."""
 POINTS = Topic("/webgui/points", PointCloud2, RELIABLE_10)
 """Optional: 3D points in the estimates' frame (``WebGUI.showPoints``), drawn by the viewer."""
 LOOP_RATE = Topic("/webgui/loop_rate", Float32, RELIABLE_10)
-"""The student's loop rate in Hz, as ``Frequency.tick`` measures it."""
+"""The student's loop rate in Hz, as ``Frequency.tick`` measures it (smoothed)."""
+LOOP_RATE_PERIOD_S = 0.2
+"""The HALs publish the loop rate at most this often: a smoothed figure for people, not one
+message for every tick of a 300 Hz lockstep loop for the viewer to take."""
 PROCESSING_TIME = Topic("/webgui/processing_ms", Float32, RELIABLE_10)
 """Per estimate: ms from ``getImage()`` returning the frame to its estimate, as the HAL measures it."""
 

@@ -11,7 +11,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Literal, NamedTuple, Protocol
 
+import numpy as np
+
 from ..sources import SourceKind
+from ..types import StampedPose
 
 StudentState = Literal["none", "running", "finished", "crashed", "stopped", "could not start"]
 """No student file; its process runs; it ended by itself with exit code 0; it ended otherwise
@@ -133,3 +136,22 @@ class RuntimeControls(Protocol):
     def add_console_listener(self, listener: Callable[[str], None]) -> None:
         """Call ``listener`` with each line the student's process prints (stdout and stderr)."""
         ...
+
+    def add_listener(self, listener: RuntimeListener) -> bool:
+        """Hand ``listener`` what the runtime sends and receives, as it goes (in this process:
+        nothing taken back from the bus a second time). False when the runtime sends nothing
+        of its own: read the topics instead."""
+        ...
+
+
+class RuntimeListener(Protocol):
+    """What a viewer in the runtime's process is handed, on the runtime's threads (store only)."""
+
+    def on_frame(self, stamp_ns: int, bgr: np.ndarray) -> None:
+        """A frame just sent (the array is not changed after)."""
+
+    def on_ground_truth(self, truth: StampedPose) -> None:
+        """A ground-truth pose just sent (before its frame)."""
+
+    def on_estimate(self, estimate: StampedPose) -> None:
+        """A finite estimate received (any stamp)."""

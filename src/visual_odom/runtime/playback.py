@@ -40,10 +40,14 @@ class Playback:
         held: bool = False,
         on_pass_start: Callable[[FrameSource, Frame], None] | None = None,
         before_pass: Callable[[int], None] | None = None,
+        prepare: Callable[[SourceItem], None] | None = None,
     ) -> None:
+        """``prepare``: called with each item as it is read, before the lockstep gate holds it,
+        so work done there (encoding a frame) overlaps the student's work on the last frame."""
         check_rate(rate)
         self.source = source
         self._emit = emit
+        self._prepare = prepare
         self._gate = gate
         self.lockstep = gate is not None and lockstep is not False
         """Whether ``gate`` holds each frame's successor (switchable; by default when a gate is given)."""
@@ -188,6 +192,8 @@ class Playback:
         pace = _Pace()
         previous: Frame | None = None
         for item in self._announced(source.items(), source):
+            if self._prepare is not None:
+                self._prepare(item)
             if item.frame is not None and previous is not None and self._gate is not None and self.lockstep:
                 self._gate(previous)
             if not self._wait_until_due(item, generation, pace):

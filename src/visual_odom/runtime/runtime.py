@@ -31,7 +31,7 @@ from ..errors import StudentCodeError
 from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
-from .controls import STALL_S, SourceStatus, StudentStatus, describe_student
+from .controls import STALL_S, RuntimeListener, SourceStatus, StudentStatus, describe_student
 from .playback import GateClosed, Playback
 from .recorder import Recorder
 from .reload import FileWatcher
@@ -131,6 +131,9 @@ class Runtime:
         self._bridge = bridge
         self._lockstep_timeout_s = lockstep_timeout_s
         self._console_listeners: list[Callable[[str], None]] = []
+        self._listeners: list[RuntimeListener] = []
+        self._prepared: tuple[Frame, bytes] | None = None
+        """The next frame and its message, encoded while the student worked on the last one."""
         self._sources: dict[str, FrameSource] = {}
         self._passthrough: dict[str, object] = {}
         self._estimate_arrived = threading.Condition()
@@ -172,6 +175,7 @@ class Runtime:
             held=self._holds,
             on_pass_start=self._pass_start,
             before_pass=self._before_pass,
+            prepare=self._prepare,
         )
         self.student = (
             StudentProcess(student_path, self._console_line, self._student_exited, student_args)
@@ -422,17 +426,31 @@ class Runtime:
                 msg_type = _rclpy_type(topic.msgtype)
                 self._passthrough[topic.name] = self.node.create_publisher(msg_type, topic.name, topic.qos)
 
+    def _prepare(self, item: SourceItem) -> None:
+        """Encode the frame before the lockstep gate: the student is still at work on the last
+        one, so the 1.4 MB message is ready when its estimate comes (0.2–0.5 ms a frame)."""
+        if item.frame is not None and self._image_pub is not None:
+            frame = item.frame
+            self._prepared = (frame, encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID))
+
     def _emit(self, item: SourceItem) -> None:
         if item.passthrough is not None:
             name, raw = item.passthrough
             self._passthrough[name].publish(raw)  # type: ignore[attr-defined]
         if item.ground_truth is not None:
             self.recorder.add_ground_truth(item.ground_truth)
+            for listener in self._listeners:
+                listener.on_ground_truth(item.ground_truth)
         if item.frame is not None and self._image_pub is not None and self._frame_number_pub is not None:
             frame = item.frame
             self.recorder.add_frame(frame.stamp_ns, frame.number)
             self._frame_number_pub.publish(Int64MultiArray(data=[frame.stamp_ns, frame.number]))
-            self._image_pub.publish(encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID))
+            prepared, self._prepared = self._prepared, None
+            if prepared is None or prepared[0] is not frame:
+                prepared = (frame, encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID))
+            self._image_pub.publish(prepared[1])
+            for listener in self._listeners:
+                listener.on_frame(frame.stamp_ns, frame.image)
 
     def _pass_start(self, source: FrameSource, first: Frame) -> None:
         """The walk read a pass's first frame (playback thread): announce the camera first."""
@@ -453,7 +471,11 @@ class Runtime:
 
     def _on_estimate(self, msg: object) -> None:
         estimate = self._points.point(msg)
-        if estimate is None or not self.recorder.add_estimate(estimate):
+        if estimate is None:
+            return
+        for listener in self._listeners:
+            listener.on_estimate(estimate)
+        if not self.recorder.add_estimate(estimate):
             return
         with self._estimate_arrived:
             self._estimate_arrived.notify_all()
@@ -700,6 +722,12 @@ class Runtime:
 
     def add_console_listener(self, listener: Callable[[str], None]) -> None:
         self._console_listeners.append(listener)
+
+    def add_listener(self, listener: RuntimeListener) -> bool:
+        if self._image_pub is None:
+            return False
+        self._listeners.append(listener)
+        return True
 
 
 def _rclpy_type(msgtype: str) -> type:

@@ -1,7 +1,9 @@
 """The two image panels: raw messages in, a scaled JPEG per frame kept, the newest shown.
 
 Bus callbacks only queue the serialized message (``offer``; a short queue, the oldest dropped
-when the worker falls behind); one worker thread decodes and scales each frame, keeps its JPEG
+when the worker falls behind), and the runtime hands its own input frames over as arrays
+(``offer_frame``: taking 1.4 MB back from the bus, in the process that sent it, cost more than
+all the rest of the viewer); one worker thread decodes and scales each frame, keeps its JPEG
 in the timeline's ``FrameStore`` and, at a bounded rate, hands the newest image to viser, which
 JPEG-encodes it again on that same thread. Viser keeps only the newest value of an image for
 each tab, so a slow browser skips frames instead of queueing them, and nothing here can hold
@@ -24,15 +26,16 @@ import cv2
 import numpy as np
 import viser
 
-from ..bus.images import decode_image, image_header
+from ..bus import topics
+from ..bus.images import decode_image, fit_width, image_header
 from ._frames import FrameStore, PanelName
 
 log = logging.getLogger(__name__)
 
 MAX_RATE_HZ = 15.0
 """Most updates per second of each panel."""
-DISPLAY_WIDTH = 640
-"""Images wider than this are scaled down to it for display."""
+DISPLAY_WIDTH = topics.DEBUG_IMAGE_WIDTH
+"""Images wider than this are scaled down to it for display (the HALs send none wider)."""
 JPEG_QUALITY = 75
 MAX_PIXELS = 4096 * 4096
 """Larger images are not shown (the panel says why)."""
@@ -82,14 +85,7 @@ def stale_image(rgb: np.ndarray, caption: str) -> np.ndarray:
 
 def display_bgr(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
     """A BGR frame scaled down to at most ``width`` pixels wide."""
-    height, current = bgr.shape[:2]
-    if current > width:
-        # Linear, not area: every frame is scaled (for the timeline's store), and INTER_AREA took
-        # 7.5 ms for a KITTI frame here against 0.6 ms; at half size the difference does not show.
-        bgr = cv2.resize(
-            bgr, (width, max(1, round(height * width / current))), interpolation=cv2.INTER_LINEAR
-        )
-    return np.ascontiguousarray(bgr)
+    return np.ascontiguousarray(fit_width(bgr, width))
 
 
 def display_rgb(bgr: np.ndarray, width: int = DISPLAY_WIDTH) -> np.ndarray:
@@ -101,7 +97,7 @@ class _Panel:
     def __init__(self, handle: viser.GuiImageHandle) -> None:
         self.handle = handle
         self.pending: deque[bytes | tuple[int, np.ndarray, tuple[int, int]]] = deque(maxlen=QUEUE_LENGTH)
-        """Raw messages, or (stamp, scaled BGR, published size) of those scaled on arrival."""
+        """Raw messages, or (stamp, BGR, published size) of frames handed over or scaled on arrival."""
         self.reported: set[str] = set()
         """Kinds of problem already logged (each once per panel)."""
         self.newest_rgb: np.ndarray | None = None
@@ -164,12 +160,19 @@ class ImagePanels:
             except Exception as err:
                 self._refuse(panel, type(err).__name__, f"cannot show this image: {err}")
                 return None
+        self._queue(panel, pending)
+        return stamp_ns
+
+    def offer_frame(self, name: PanelName, stamp_ns: int, bgr: np.ndarray) -> None:
+        """Queue a frame this process has as an array (not to be changed after)."""
+        self._queue(self._panels[name], (stamp_ns, bgr, (bgr.shape[1], bgr.shape[0])))
+
+    def _queue(self, panel: _Panel, pending: bytes | tuple[int, np.ndarray, tuple[int, int]]) -> None:
         with self._cond:
             if len(panel.pending) == panel.pending.maxlen:
                 panel.dropped += 1
             panel.pending.append(pending)
             self._cond.notify()
-        return stamp_ns
 
     def _refuse(self, panel: _Panel, kind: str, message: str) -> None:
         """Say on the panel why its newest image is not shown; log each kind of problem once."""
@@ -305,8 +308,9 @@ class ImagePanels:
         self, name: PanelName, panel: _Panel, raw: bytes | tuple[int, np.ndarray, tuple[int, int]]
     ) -> bool:
         """Decode and keep one message's frame; False if it is not an image we can show."""
-        if isinstance(raw, tuple):  # scaled on arrival
-            stamp_ns, small, size = raw
+        if isinstance(raw, tuple):  # handed over, or scaled on arrival
+            stamp_ns, bgr, size = raw
+            small = display_bgr(bgr)
         else:
             try:
                 stamp_ns, bgr = decode_image(raw, writable=False)  # only read: no 1.4 MB copy

@@ -34,6 +34,7 @@ from ..bus import topics
 from ..bus.messages import FiniteMessages
 from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
 from ..trajectory.metrics import Alignment, umeyama_alignment
+from ..types import StampedPose
 from . import _hints as hints
 from ._controls import MAX_UPLOAD_BYTES, Controls
 from ._frames import FrameStore
@@ -142,10 +143,7 @@ class Viewer:
         self._images.start()
 
         self._group = MutuallyExclusiveCallbackGroup()
-        self._estimates = FiniteMessages(node, topics.ESTIMATED_POINT.name, log)
-        self._truths = FiniteMessages(node, topics.GT_POSE.name, log)
         self._subscriptions = [
-            topics.IMAGE_RAW.subscription(node, self._on_input_image, raw=True, callback_group=self._group),
             topics.IMAGE_DEBUG.subscription(
                 node,
                 self._on_debug_image,
@@ -153,11 +151,18 @@ class Viewer:
                 callback_group=self._group,
                 newest_only=True,
             ),
-            topics.GT_POSE.subscription(node, self._on_ground_truth, callback_group=self._group),
-            topics.ESTIMATED_POINT.subscription(node, self._on_estimate, callback_group=self._group),
             topics.LOOP_RATE.subscription(node, self._on_loop_rate, callback_group=self._group),
             topics.POINTS.subscription(node, self._points.offer, raw=True, callback_group=self._group),
         ]
+        if not controls.add_listener(self):  # nothing handed over: read it all from the bus
+            self._estimates = FiniteMessages(node, topics.ESTIMATED_POINT.name, log)
+            self._truths = FiniteMessages(node, topics.GT_POSE.name, log)
+            group = self._group
+            self._subscriptions += [
+                topics.IMAGE_RAW.subscription(node, self._on_input_image, raw=True, callback_group=group),
+                topics.GT_POSE.subscription(node, self._on_ground_truth_message, callback_group=group),
+                topics.ESTIMATED_POINT.subscription(node, self._on_estimate_message, callback_group=group),
+            ]
         controls.add_console_listener(lambda line: self._console.add_line(line, self._frames.newest()))
         self._server.on_client_connect(self._client_connected)
         self._server.on_client_disconnect(lambda client: self._cameras_reported.discard(client.client_id))
@@ -234,19 +239,34 @@ class Viewer:
         stamp_ns = self._images.offer("input", raw)
         if stamp_ns is not None:
             self._store.add_frame(stamp_ns)
+        self._count_frame()
+
+    # --- what the runtime in this process hands over (``RuntimeListener``): taking its own
+    # 1.4 MB frames back from the bus cost its process more than the rest of the viewer
+    def on_frame(self, stamp_ns: int, bgr: np.ndarray) -> None:
+        self._images.offer_frame("input", stamp_ns, bgr)
+        self._store.add_frame(stamp_ns)
+        self._count_frame()
+
+    def _count_frame(self) -> None:
         now = time.monotonic()
         with self._rate_lock:
             self._frame_times.append(now)
 
-    def _on_ground_truth(self, msg: object) -> None:
+    def _on_ground_truth_message(self, msg: object) -> None:
         truth = self._truths.pose(msg)
         if truth is not None:
-            self._store.add_ground_truth(*truth)
+            self.on_ground_truth(truth)
 
-    def _on_estimate(self, msg: object) -> None:
+    def on_ground_truth(self, truth: StampedPose) -> None:
+        self._store.add_ground_truth(*truth)
+
+    def _on_estimate_message(self, msg: object) -> None:
         estimate = self._estimates.point(msg)
-        if estimate is None:
-            return
+        if estimate is not None:
+            self.on_estimate(estimate)
+
+    def on_estimate(self, estimate: StampedPose) -> None:
         self._store.add_estimate(estimate.stamp_ns, estimate.xyz)
         now = time.monotonic()
         with self._rate_lock:

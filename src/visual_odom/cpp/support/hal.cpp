@@ -1,5 +1,6 @@
 // The C++ HAL (WebGUI, Frequency): the Python HAL (src/visual_odom/hal.py) over visual_odom's rclcpp.
 // Its node lives in a private context spun on a background thread; the callbacks store, never compute.
+#include <algorithm>
 #include <cmath>
 #include <condition_variable>
 #include <cstdlib>
@@ -9,6 +10,7 @@
 #include <limits>
 #include <map>
 #include <opencv2/imgproc.hpp>
+#include <chrono>
 #include <optional>
 #include <sensor_msgs/msg/camera_info.hpp>
 #include <sensor_msgs/msg/image.hpp>
@@ -213,6 +215,13 @@ class HalClient {
   void show_image(const cv::Mat& image) {
     cv::Mat display = as_display_image(image);
     if (debug_pub_->get_subscription_count() == 0) return;  // 1.4 MB nobody would read: skip it
+    if (display.cols > topics::DEBUG_IMAGE_WIDTH) {  // the viewer shows none wider
+      double factor = double(topics::DEBUG_IMAGE_WIDTH) / display.cols;
+      int height = std::max(1, static_cast<int>(std::lround(display.rows * factor)));
+      cv::Mat scaled;
+      cv::resize(display, scaled, cv::Size(topics::DEBUG_IMAGE_WIDTH, height), 0, 0, cv::INTER_LINEAR);
+      display = scaled;
+    }
     std_msgs::msg::Header header;
     header.stamp = stamp_message();
     header.frame_id = topics::CAMERA_FRAME_ID;
@@ -277,7 +286,12 @@ class HalClient {
     show_estimated_point({m.at<double>(0, 3), m.at<double>(1, 3), m.at<double>(2, 3)});
   }
 
+  /// At most once per topics::LOOP_RATE_PERIOD_S (as Python's HAL).
   void publish_loop_rate(double rate_hz) {
+    auto now = std::chrono::steady_clock::now();
+    auto period = std::chrono::duration<double>(topics::LOOP_RATE_PERIOD_S);
+    if (rate_published_at_ && now - *rate_published_at_ < period) return;
+    rate_published_at_ = now;
     std_msgs::msg::Float32 message;
     message.data = static_cast<float>(rate_hz);
     rate_pub_->publish(message);
@@ -373,6 +387,7 @@ class HalClient {
   rclcpp::Publisher<Image>::SharedPtr debug_pub_;
   rclcpp::Publisher<std_msgs::msg::Float32>::SharedPtr rate_pub_;
   rclcpp::Publisher<std_msgs::msg::Float32>::SharedPtr processing_pub_;
+  std::optional<std::chrono::steady_clock::time_point> rate_published_at_;  // the ticking thread only
 
   std::mutex mutex_;
   std::condition_variable changed_;

@@ -43,6 +43,10 @@ inline const Topic ALL[] = {KITTI_IMAGE,     KITTI_CAMERA_INFO, GT_POSE,     IMA
 /// frame_id of ground truth and estimates: camera 0's optical frame at frame 0.
 inline constexpr const char* WORLD_FRAME_ID = "world";
 inline constexpr const char* CAMERA_FRAME_ID = "camera_gray_left";
+/// The HALs publish the loop rate at most this often (seconds).
+inline constexpr double LOOP_RATE_PERIOD_S = 0.2;
+/// show_image scales debug images down to this width before they go on the bus (as Python's HAL).
+inline constexpr int DEBUG_IMAGE_WIDTH = 640;
 
 }  // namespace visual_odom::topics
 
