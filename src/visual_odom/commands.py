@@ -221,8 +221,8 @@ def run(
             from .viewer import Viewer
 
             viewer = Viewer(runtime.node, runtime, host=host, port=port)
-            print(f"visual-odom viewer: {viewer.url}", flush=True)
-        code = _serve_until_done(runtime, keep_serving=gui)
+        announce = f"visual-odom viewer: {viewer.url}" if viewer is not None else None
+        code = _serve_until_done(runtime, keep_serving=gui, announce=announce)
     finally:
         with _stop_signals_deferred():
             try:
@@ -274,10 +274,19 @@ def _check_complete(summary: dict[str, object], frame_count: int | None) -> None
         )
 
 
-def _serve_until_done(runtime: Runtime, keep_serving: bool, give_up: Callable[[], bool] | None = None) -> int:
+def _serve_until_done(
+    runtime: Runtime,
+    keep_serving: bool,
+    give_up: Callable[[], bool] | None = None,
+    announce: str | None = None,
+) -> int:
     """Until the input ends (serving a viewer: until Ctrl-C, its normal end, exit 0), the student's
-    process ends (headless), or ``give_up()`` says so. 130 when a headless run is interrupted."""
+    process ends (headless), or ``give_up()`` says so. 130 when a headless run is interrupted.
+    ``announce`` is printed first, inside: a Ctrl-C right after it (the viewer's URL) is handled
+    as any other, not a traceback-free exit 130 from a viewer that had served."""
     try:
+        if announce is not None:
+            print(announce, flush=True)
         runtime.start()
         while not runtime.playback.finished.wait(timeout=0.2):
             if give_up is not None and give_up():

@@ -51,10 +51,14 @@ HAL_NODE_NAME = "webgui_hal"
 stopped_by_runtime = False
 """Set by the student process's SIGTERM handler (``runtime/student_main.py``): nothing to deliver."""
 
+RUNTIME_TOPICS_ENV = "VISUAL_ODOM_RUNTIME_TOPICS"
+"""Set by the runtime for the student process it starts to the topics it writes, comma-separated:
+the HAL's readers match those before its writers exist, so the runtime, seeing the estimate
+writer, knows the student can take frame 0 (in every mode: started with a fixed 1 s settle
+instead, a restarted student on 2 loaded cores missed frames 0 and 1)."""
 LOCKSTEP_ENV = "VISUAL_ODOM_LOCKSTEP"
-"""Set by the runtime for a student process it paces in lockstep (``eval``, ``grade``,
-``run --lockstep``) to the topics it writes, comma-separated: the HAL's readers match those
-before its writers exist, and ``Frequency.tick`` ends its sleep as soon as the next frame is there."""
+"""Set (to 1) by the runtime for a student process it paces in lockstep (``eval``, ``grade``,
+``run --lockstep``): ``Frequency.tick`` ends its sleep as soon as the next frame is there."""
 SHOWN_PIXELS = 1920 * 1080
 """``showImage`` scales images down to ``topics.DEBUG_IMAGE_WIDTH`` wide and, a tall one, to
 this many pixels before they go on the bus: 8000×8000 debug frames took the runtime to 1.67 GB."""
@@ -104,7 +108,7 @@ class HalClient:
             topics.GT_POSE.subscription(node, self._on_pose),
             topics.CAMERA_INFO.subscription(node, self._on_camera_info),
         ]
-        written = {name for name in os.environ.get(LOCKSTEP_ENV, "").split(",") if name}
+        written = {name for name in os.environ.get(RUNTIME_TOPICS_ENV, "").split(",") if name}
         if written:
             self._wait_for_inputs_matched([s for s in inputs if s.topic_name in written])
         self._point_pub = topics.ESTIMATED_POINT.publisher(node)
@@ -123,7 +127,7 @@ class HalClient:
         atexit.register(self.close)
 
     def _wait_for_inputs_matched(self, inputs: list[Subscription]) -> None:
-        """Lockstep's half of a handshake: our readers of the topics the runtime writes match its
+        """The student's half of a handshake: our readers of the topics the runtime writes match its
         writers before our writers exist; the runtime sends the first frame once it matched our
         estimate writer. A BEST_EFFORT reader that has not matched yet drops what comes: without
         this, 6 of 8 evals lost frame 0's ground truth (and fell back to unit scale) when the

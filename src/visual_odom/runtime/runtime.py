@@ -28,7 +28,7 @@ from ..bus.images import encode_image
 from ..bus.messages import FiniteMessages
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..errors import StudentCodeError
-from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV
+from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV, RUNTIME_TOPICS_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import STALL_S, RuntimeListener, SourceStatus, StudentStatus, describe_student
@@ -236,8 +236,9 @@ class Runtime:
             log.warning("%s gave no first frame within %.0f s", self.playback.source.name, PASS_START_WAIT_S)
 
     def _set_student_lockstep(self, on: bool) -> None:
-        """What the student's next start is told of lockstep: the topics we write, which its HAL
-        matches before it makes its writers (hal.py), so its estimate writer says it is ready."""
+        """What the student's next start is told: the topics we write, which its HAL matches
+        before it makes its writers (hal.py), so its estimate writer says it is ready; and
+        whether it runs in lockstep."""
         if self.student is None:
             return
         written = [
@@ -246,19 +247,22 @@ class Runtime:
             topics.FRAME_NUMBER.name,
             *self._passthrough,
         ]
+        self.student.env[RUNTIME_TOPICS_ENV] = ",".join(written)
         if on:
-            self.student.env[LOCKSTEP_ENV] = ",".join(written)
+            self.student.env[LOCKSTEP_ENV] = "1"
         else:
             self.student.env.pop(LOCKSTEP_ENV, None)
 
     def _settle(self, token: int) -> None:
         """Our writers have matched the new readers; give the readers the same moment to match our
         writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
-        In lockstep the HAL tells us when: its estimate writer appears once its readers matched
-        ours (hal.py). That handshake took 74–87 ms in place of the 1 s settle, which was 1.0 s of
-        a 5.6 s eval of 300 frames (bench/eval.py)."""
+        A HAL tells us when: its estimate writer appears once its readers matched ours (hal.py).
+        That handshake took 74–87 ms in place of the 1 s settle, which was 1.0 s of a 5.6 s eval
+        of 300 frames (bench/eval.py), and the settle was not always enough: a restarted
+        student missed frames 0 and 1 (seen once in five full test runs). A ROS 2-direct node
+        gives no such sign: it gets the whole settle."""
         settled = time.monotonic() + DISCOVERY_SETTLE_S
-        while self.playback.lockstep and time.monotonic() < settled and self._hold_token == token:
+        while time.monotonic() < settled and self._hold_token == token:
             if self._hal_writer_matched():
                 return
             time.sleep(0.005)  # rclpy offers no event for a matched publisher

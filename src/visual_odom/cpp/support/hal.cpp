@@ -35,7 +35,9 @@ constexpr auto kCameraInfoWait = std::chrono::seconds(5);
 constexpr auto kPollWait = std::chrono::milliseconds(1);
 constexpr auto kDeliveryWait = std::chrono::milliseconds(2000);
 constexpr auto kMatchWait = std::chrono::seconds(5);
-/// Set by the runtime for a student it paces in lockstep, to the topics it writes (hal.py's LOCKSTEP_ENV).
+/// Set by the runtime for the student it starts, to the topics it writes (hal.py's RUNTIME_TOPICS_ENV).
+constexpr const char* kRuntimeTopicsEnv = "VISUAL_ODOM_RUNTIME_TOPICS";
+/// Set by the runtime for a student it paces in lockstep (hal.py's LOCKSTEP_ENV).
 constexpr const char* kLockstepEnv = "VISUAL_ODOM_LOCKSTEP";
 constexpr size_t kTruthKept = 2000;  // as bus/truth.py: far more than frames in flight
 
@@ -104,7 +106,7 @@ class HalClient {
   /// the first frame once it matched our estimate writer. A BEST_EFFORT reader that has not
   /// matched yet would drop frame 0's ground truth.
   void wait_for_inputs_matched() {
-    const char* env = std::getenv(kLockstepEnv);
+    const char* env = std::getenv(kRuntimeTopicsEnv);
     if (env == nullptr || *env == '\0') return;
     std::string written = std::string(",") + env + ",";
     std::vector<rclcpp::SubscriptionBase*> inputs;
