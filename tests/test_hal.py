@@ -108,6 +108,7 @@ def test_debug_images_and_loop_rate_reach_the_bus(video_file: Path, tmp_path: Pa
     assert {m.encoding for m in debug} == {"mono8"}
     assert (debug[0].width, debug[0].height) == (topics.DEBUG_IMAGE_WIDTH, 194)  # 1240×376, scaled
     assert rates and 20 < np.median(rates) <= 210
+    assert len(rates) < 100  # one per LOOP_RATE_PERIOD_S, not one per tick (800 over the 4 s)
 
 
 ENCODINGS = {

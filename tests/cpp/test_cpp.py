@@ -478,8 +478,11 @@ def test_frequency_tick_publishes_the_measured_loop_rate(kitti_bag: Path, tmp_pa
     ros_node.create_subscription(Float32, "/webgui/loop_rate", lambda msg: rates.append(msg.data), 10)
     result = run_cli("run", EXERCISES / "template.cpp", "--bag", kitti_bag, "--no-gui")
     assert result.returncode == 0, result.stdout + result.stderr
-    assert wait_until(lambda: len(rates) > 20)
-    assert 40.0 < float(np.median(rates[10:])) <= 51.0  # the template's default 50 Hz
+    assert wait_until(lambda: len(rates) >= 5)
+    assert 40.0 < float(np.median(rates[2:])) <= 51.0  # the template's default 50 Hz
+    # at most one message per LOOP_RATE_PERIOD_S (0.2 s), not one per tick: 20 frames at 10 Hz
+    # take 2 s and more, so 100 and more ticks
+    assert len(rates) < 50
 
 
 def test_eval_passes_scale_to_the_cpp_files_that_read_it(tmp_path: Path) -> None:
