@@ -280,6 +280,9 @@ class Runtime:
         (playback thread, before the pass's first frame; the listener hold of a Run, inline)."""
         if number == 1 or not self._restart_student_each_pass or self.student is None:
             return
+        # The pass's last frame went out a moment ago: its estimate is still on its way (without
+        # this wait every run of the demo had 99 of its 100 frames).
+        self.wait_for_estimate_of_last_frame(IN_FLIGHT_S)
         self.recorder.reset()
         self._run += 1
         self._run_started_at = time.monotonic()
