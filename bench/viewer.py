@@ -3,12 +3,14 @@ viewer and a connected browser, over ``--no-gui``.
 
 Runs ``visual-odom run STUDENT --bag BAG --lockstep --loop`` on the fixture bag (100 frames),
 alternately with ``--no-gui`` and with the viewer plus one headless chromium showing the page,
-``--repeats`` times each, for two students:
+``--repeats`` times each, the students in turn, for:
 
-- ``template``: the bundled template.py, whose 50 Hz ``Frequency.tick()`` loop sets the pace of
-  both runs (so the ratio says little about the viewer);
+- ``template``: the bundled template.py (in lockstep its 50 Hz ``Frequency.tick()`` ends early
+  when the next frame is there, so it answers at 100–200 frames/s);
 - ``reference``: the bundled reference solution without its ``Frequency.tick()``, so it answers
-  each frame as fast as its odometry allows and any delay the viewer adds shows in full.
+  each frame as fast as its odometry allows and any delay the viewer adds shows in full;
+- ``reference-no-points``: the same with ``--no-points``: beside ``reference``, what showing
+  its 3D points costs a lockstep run with the viewer (issue 11: at most 5 %).
 
 Each student logs when it takes a new frame, so throughput (frames per second over one pass)
 is measured where the student sees it, with no extra node on the bus. The measured pass is the
@@ -20,9 +22,10 @@ runtime. A software-rendered chromium on a shared 2-core machine competes for th
 so throughput also shows the browser's cost, CPU per frame does not.
 
 Prints each figure, then per student the ratio of the median throughputs and the median CPU per
-frame with and without the viewer; exits 1 when the reference's throughput ratio is under 0.9.
+frame with and without the viewer, and the points' cost when both reference students ran; exits
+1 when the reference's throughput ratio is under 0.9.
 
-    .venv/bin/python bench/viewer.py [--repeats 3] [--students template,reference]
+    .venv/bin/python bench/viewer.py [--repeats 3] [--students template,reference,reference-no-points]
 """
 
 from __future__ import annotations
@@ -50,12 +53,19 @@ from visual_odom.bagtools import kitti_to_bag  # noqa: E402
 from visual_odom.bundled import EXERCISES  # noqa: E402
 
 STUDENTS = {
-    # name: (file, the line after which the log line goes, the tick line to drop or None)
-    "template": (EXERCISES / "template.py", "        last_frame = WebGUI.getFrameIndex()\n", None),
+    # name: (file, the line after which the log line goes, the tick line to drop or None, its args)
+    "template": (EXERCISES / "template.py", "        last_frame = WebGUI.getFrameIndex()\n", None, ()),
     "reference": (
         EXERCISES / "reference.py",
         "        last = WebGUI.getFrameIndex()\n",
         "    Frequency.tick()\n",
+        (),
+    ),
+    "reference-no-points": (
+        EXERCISES / "reference.py",
+        "        last = WebGUI.getFrameIndex()\n",
+        "    Frequency.tick()\n",
+        ("--no-points",),
     ),
 }
 FIXTURE = REPO / "fixtures" / "kitti00_100f"
@@ -80,7 +90,7 @@ LOG_LINE = """
 
 def bench_student(work: Path, name: str) -> tuple[Path, Path]:
     """The student ``name``, logging ``stamp monotonic`` for each frame it takes; (file, its log)."""
-    path, anchor, tick = STUDENTS[name]
+    path, anchor, tick, _ = STUDENTS[name]
     log = work / f"{name}_frames.log"
     source = path.read_text()
     if tick is not None:
@@ -93,7 +103,7 @@ def bench_student(work: Path, name: str) -> tuple[Path, Path]:
     source = source.replace(
         "import WebGUI\n", f"import WebGUI\n_bench_log = open({str(log)!r}, 'a', buffering=1)\n", 1
     )
-    student = work / f"bench_{name}.py"
+    student = work / f"bench_{name.replace('-', '_')}.py"
     student.write_text(source)
     return student, log
 
@@ -182,9 +192,9 @@ def stop(process: subprocess.Popen[str]) -> None:
         process.wait()
 
 
-def run_without_gui(bag: Path, student: Path, log: Path, frames: int) -> Pass:
+def run_without_gui(bag: Path, student: Path, args: tuple[str, ...], log: Path, frames: int) -> Pass:
     log.unlink(missing_ok=True)
-    process = cli("run", student, "--bag", bag, "--lockstep", "--loop", "--no-gui")
+    process = cli("run", student, "--bag", bag, "--lockstep", "--loop", "--no-gui", "--", *args)
     drain(process)
     try:
         return measure_pass(process, log, frames, begun=1)  # the second pass
@@ -204,9 +214,9 @@ def wait_for_log(log: Path, done, timeout: float = 300.0) -> None:  # type: igno
         time.sleep(0.05)
 
 
-def run_with_gui(bag: Path, student: Path, log: Path, frames: int, browser) -> Pass:  # type: ignore[no-untyped-def]
+def run_with_gui(bag: Path, student: Path, args: tuple[str, ...], log: Path, *, frames: int, browser) -> Pass:  # type: ignore[no-untyped-def]
     log.unlink(missing_ok=True)
-    process = cli("run", student, "--bag", bag, "--lockstep", "--loop", "--port", free_port())
+    process = cli("run", student, "--bag", bag, "--lockstep", "--loop", "--port", free_port(), "--", *args)
     lines = drain(process)
     try:
         url = None
@@ -236,7 +246,9 @@ def main() -> int:
     )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument(
-        "--students", default="template,reference", help="comma-separated: template, reference"
+        "--students",
+        default="template,reference",
+        help="comma-separated: template, reference, reference-no-points (with reference: the points' cost)",
     )
     args = parser.parse_args()
     names = [n for n in args.students.split(",") if n]
@@ -256,23 +268,28 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as work, sync_playwright() as playwright:
         bag = kitti_to_bag(FIXTURE, Path(work) / "bag", frames=frames)
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        for name in names:
-            student, log = bench_student(Path(work), name)
-            without: list[Pass] = []
-            with_gui: list[Pass] = []
-            for k in range(args.repeats):
-                without.append(run_without_gui(bag, student, log, frames))
-                with_gui.append(run_with_gui(bag, student, log, frames, browser))
+        students = {name: bench_student(Path(work), name) for name in names}
+        without: dict[str, list[Pass]] = {name: [] for name in names}
+        with_gui: dict[str, list[Pass]] = {name: [] for name in names}
+        for k in range(args.repeats):  # students in turn, so that a change in load hits them all
+            for name, (student, log) in students.items():
+                student_args = STUDENTS[name][3]
+                without[name].append(run_without_gui(bag, student, student_args, log, frames))
+                viewed_pass = run_with_gui(bag, student, student_args, log, frames=frames, browser=browser)
+                with_gui[name].append(viewed_pass)
+                bare, viewed = without[name][-1], with_gui[name][-1]
                 print(
-                    f"{name} pass {k + 1}: --no-gui {without[-1].rate_hz:.1f} frames/s "
-                    f"{without[-1].cpu_ms_per_frame:.2f} ms CPU/frame; viewer + browser "
-                    f"{with_gui[-1].rate_hz:.1f} frames/s {with_gui[-1].cpu_ms_per_frame:.2f} ms CPU/frame",
+                    f"{name} pass {k + 1}: --no-gui {bare.rate_hz:.1f} frames/s "
+                    f"{bare.cpu_ms_per_frame:.2f} ms CPU/frame; viewer + browser "
+                    f"{viewed.rate_hz:.1f} frames/s {viewed.cpu_ms_per_frame:.2f} ms CPU/frame",
                     flush=True,
                 )
-            rate_with = statistics.median(p.rate_hz for p in with_gui)
-            rate_without = statistics.median(p.rate_hz for p in without)
-            cpu_with = statistics.median(p.cpu_ms_per_frame for p in with_gui)
-            cpu_without = statistics.median(p.cpu_ms_per_frame for p in without)
+        rates_with = {name: statistics.median(p.rate_hz for p in with_gui[name]) for name in names}
+        for name in names:
+            rate_with = rates_with[name]
+            rate_without = statistics.median(p.rate_hz for p in without[name])
+            cpu_with = statistics.median(p.cpu_ms_per_frame for p in with_gui[name])
+            cpu_without = statistics.median(p.cpu_ms_per_frame for p in without[name])
             ratio = rate_with / rate_without
             if name == "reference" and ratio < THRESHOLD:
                 verdict_ok = False
@@ -280,6 +297,13 @@ def main() -> int:
                 f"{name}: lockstep throughput with viewer / without: {ratio:.3f} (medians {rate_with:.1f} / "
                 f"{rate_without:.1f} frames/s); runtime CPU per frame {cpu_with:.2f} / {cpu_without:.2f} ms "
                 f"(+{100.0 * (cpu_with / cpu_without - 1.0):.0f} % with the viewer)",
+                flush=True,
+            )
+        if "reference" in names and "reference-no-points" in names:
+            points = rates_with["reference"] / rates_with["reference-no-points"]
+            print(
+                f"3D points (WebGUI.showPoints at each keyframe, drawn by the viewer): lockstep throughput "
+                f"with them / without: {points:.3f} (issue 11: at most 5 % slower, ≥ 0.95)",
                 flush=True,
             )
         browser.close()

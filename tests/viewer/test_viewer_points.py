@@ -10,7 +10,7 @@ import viser
 from rclpy.serialization import serialize_message
 
 from visual_odom.bus.points import cloud_message, encode_cloud
-from visual_odom.viewer._points import MAX_POINTS, POINTS_COLOR, PointsLayer
+from visual_odom.viewer._points import CHUNK_POINTS, MAX_POINTS, POINTS_COLOR, PointsLayer
 from visual_odom.viewer._world import optical_to_display
 
 IDENTITY = (1.0, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
@@ -33,17 +33,20 @@ def test_the_newest_points_are_drawn_in_the_display_frame_and_the_oldest_drop(
     layer.offer(encode_cloud(first, None, 0, "world"))
     layer.refresh(0, IDENTITY)
     assert layer.visible and layer.count == 1
-    handle = layer._handle
-    assert handle is not None
-    np.testing.assert_allclose(handle.points, optical_to_display(first))  # forward is display +x
-    assert handle.colors.tolist() == [list(POINTS_COLOR)]
-    for _ in range(5):  # 5 × 5,000: the oldest clouds go, the first one first
-        layer.offer(
-            encode_cloud(np.ones((5_000, 3), np.float32), np.full((5_000, 3), 7, np.uint8), 0, "world")
-        )
+    np.testing.assert_allclose(layer.drawn_points(), optical_to_display(first))  # forward is display +x
+    assert layer.drawn_colors().tolist() == [list(POINTS_COLOR)]
+    for k in range(5):  # 5 × 5,000: the oldest points go, the first one first
+        cloud = np.full((5_000, 3), k + 2, np.float32)
+        layer.offer(encode_cloud(cloud, np.full((5_000, 3), 7, np.uint8), 0, "world"))
+        if k == 1:
+            layer.refresh(0, IDENTITY)  # drawn in two goes: the open chunk grows across them
     layer.refresh(0, IDENTITY)
-    assert layer.count == MAX_POINTS == len(handle.points)
-    assert not np.any(np.all(handle.points == optical_to_display(first), axis=1))
+    drawn = layer.drawn_points()
+    assert layer.count == MAX_POINTS == len(drawn)
+    assert not np.any(np.all(drawn == optical_to_display(first), axis=1))
+    np.testing.assert_allclose(drawn[-1], optical_to_display(np.full((1, 3), 6.0))[0])  # the newest kept
+    chunks = [len(c.points) for c in layer._chunks]
+    assert max(chunks) <= CHUNK_POINTS and sum(chunks) == MAX_POINTS  # drawn in chunks, not whole
 
 
 def test_the_checkbox_hides_them_the_alignment_moves_them_and_a_new_run_clears_them(
@@ -58,10 +61,10 @@ def test_the_checkbox_hides_them_the_alignment_moves_them_and_a_new_run_clears_t
     layer.checkbox.value = True  # type: ignore[misc]
     aligned = (2.0, np.array([0.0, 0.0, 0.0, 1.0]), np.array([1.0, 2.0, 3.0]))
     layer.refresh(0, aligned)
-    handle = layer._handle
-    assert handle is not None and layer.visible
-    np.testing.assert_allclose(np.broadcast_to(handle.scale, 3), 2.0)
-    np.testing.assert_allclose(handle.position, aligned[2])
+    frame = layer._frame  # the chunks' parent carries the transform
+    assert frame is not None and layer.visible
+    np.testing.assert_allclose(np.broadcast_to(frame.scale, 3), 2.0)
+    np.testing.assert_allclose(frame.position, aligned[2])
     layer.refresh(1, aligned)  # the estimate restarted
     assert layer.count == 0 and not layer.visible
 
