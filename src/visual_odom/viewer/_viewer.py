@@ -1,7 +1,9 @@
-"""The web viewer: a viser server fed from the ROS 2 topics and driving ``RuntimeControls``.
+"""The web viewer: a viser server fed by the runtime and the ROS 2 topics, driving ``RuntimeControls``.
 
-Threads: the runtime's executor runs our subscription callbacks, which only store what arrived
-(image messages, stamped positions, loop rate). The images thread encodes the panels and keeps
+Threads: the runtime hands over what it sends and receives itself (input frames, ground truth,
+estimates: ``RuntimeListener``, on its playback and executor threads), and its executor runs our
+subscription callbacks for what only the student sends (debug images, loop rate, 3D points);
+both only store what arrived. The images thread encodes the panels and keeps
 every frame's JPEG for the timeline; the refresh thread draws the scene (20 Hz), the status
 and the follow camera (5 Hz), errors, hints and alignment (2 Hz) and the console. Viser's own
 threads serve the page and run the control handlers.
