@@ -5,10 +5,16 @@ rclpy node on the topics of ``visual_odom.bus.topics``; everything else is the `
 command. Importing this package loads nothing of ROS.
 """
 
-from importlib.metadata import version
-
 from .errors import VisualOdomError
 
-__version__ = version("visual-odom")
-
 __all__ = ["VisualOdomError", "__version__"]
+
+
+def __getattr__(name: str) -> str:
+    """``__version__``, looked up when asked for: ``importlib.metadata`` took 27 ms of every
+    process's start (each student's among them)."""
+    if name == "__version__":
+        from importlib.metadata import version
+
+        return version("visual-odom")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -11,8 +11,6 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
-from ruamel.yaml import YAML
-from ruamel.yaml.error import YAMLError
 
 from .errors import CalibrationError
 from .types import CameraIntrinsics
@@ -85,6 +83,10 @@ def load_calibration(path: str | Path) -> CameraIntrinsics:
     text = _read_text(path)
     if any(line.startswith("P0:") for line in text.splitlines()):
         return _from_matrix(_parse_p0(text, path)[:, :3], 0, 0, str(path))
+    # Imported here: every HAL process imports this module, few read a YAML (12 ms at each start).
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
+
     try:
         doc = YAML(typ="safe").load(text)
     except YAMLError:
