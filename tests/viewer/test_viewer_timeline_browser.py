@@ -143,7 +143,8 @@ def test_a_step_in_lockstep_advances_the_source_by_exactly_one_frame(  # type: i
         assert frames_paired(page) == shown + step
 
 
-def test_a_jump_of_the_estimate_is_named_with_its_frame(page) -> None:  # type: ignore[no-untyped-def]
+def test_a_jump_of_the_estimate_is_named_with_its_frame(page, session: Session) -> None:  # type: ignore[no-untyped-def]
+    session.go.touch()  # done by the first test; again for a rerun, which gets a new session
     click(page, "Play")
     hint = page.get_by_text(f"Frame {JUMP_AT}: the estimate jumped 30.0 m")
     expect(hint).to_be_visible()
@@ -165,7 +166,8 @@ def _shown_input(page) -> np.ndarray:  # type: ignore[no-untyped-def]
     return cv2.cvtColor(cv2.imdecode(data, cv2.IMREAD_COLOR), cv2.COLOR_BGR2GRAY)
 
 
-def test_the_timeline_shows_frame_k_as_the_bag_has_it(page) -> None:  # type: ignore[no-untyped-def]
+def test_the_timeline_shows_frame_k_as_the_bag_has_it(page, session: Session) -> None:  # type: ignore[no-untyped-def]
+    session.go.touch()  # as above: a rerun's new session waits for it
     page.wait_for_function(
         f"() => /Frames sent {BAG_FRAMES} of 60/.test(document.body.innerText)", timeout=60_000
     )
@@ -203,7 +205,8 @@ def test_arrow_keys_and_p_n_step_the_timeline(page) -> None:  # type: ignore[no-
         expect(page.get_by_text(f"Viewing frame {frame} (newest {BAG_FRAMES - 1})")).to_be_visible()
 
 
-def test_the_console_reads_with_time_frame_and_run_rules(page) -> None:  # type: ignore[no-untyped-def]
+def test_the_console_reads_with_time_frame_and_run_rules(page, session: Session) -> None:  # type: ignore[no-untyped-def]
+    session.go.touch()  # as above: a rerun's new session waits for it
     page.get_by_role("tab", name="Console").click()
     console = page.locator(".visual-odom-console")
     expect(console).to_contain_text("── ")
