@@ -263,9 +263,11 @@ class HalClient:
             return self._camera_matrix.copy()  # type: ignore[union-attr]
 
     def show_image(self, image: object) -> None:
-        display = fit_pixels(fit_width(as_display_image(image), topics.DEBUG_IMAGE_WIDTH), SHOWN_PIXELS)
-        if self._debug_pub.get_subscription_count():  # 1.4 MB nobody would read: skip it
-            self._debug_pub.publish(encode_image(display, self._stamp_ns(), topics.CAMERA_FRAME_ID))
+        checked = as_display_image(image)  # a bad image is refused even when nobody reads it
+        if not self._debug_pub.get_subscription_count():  # nobody would read it: no scaling, no send
+            return
+        display = fit_pixels(fit_width(checked, topics.DEBUG_IMAGE_WIDTH), SHOWN_PIXELS)
+        self._debug_pub.publish(encode_image(display, self._stamp_ns(), topics.CAMERA_FRAME_ID))
 
     def show_estimated_point(self, point: Sequence[float] | np.ndarray) -> None:
         x, y, z = as_point(point)
