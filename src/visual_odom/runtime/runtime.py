@@ -437,8 +437,7 @@ class Runtime:
         """Encode the frame before the lockstep gate: the student is still at work on the last
         one, so the 1.4 MB message is ready when its estimate comes (0.2–0.5 ms a frame)."""
         if item.frame is not None and self._image_pub is not None:
-            frame = item.frame
-            self._prepared = (frame, encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID))
+            self._prepared = (item.frame, _image_message(item.frame))
 
     def _emit(self, item: SourceItem) -> None:
         if item.passthrough is not None:
@@ -453,9 +452,8 @@ class Runtime:
             self.recorder.add_frame(frame.stamp_ns, frame.number)
             self._frame_number_pub.publish(Int64MultiArray(data=[frame.stamp_ns, frame.number]))
             prepared, self._prepared = self._prepared, None
-            if prepared is None or prepared[0] is not frame:
-                prepared = (frame, encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID))
-            self._image_pub.publish(prepared[1])
+            message = prepared[1] if prepared is not None and prepared[0] is frame else _image_message(frame)
+            self._image_pub.publish(message)
             for listener in self._listeners:
                 listener.on_frame(frame.stamp_ns, frame.image)
 
@@ -735,6 +733,11 @@ class Runtime:
             return False
         self._listeners.append(listener)
         return True
+
+
+def _image_message(frame: Frame) -> bytes:
+    """The frame as the raw ``sensor_msgs/Image`` that goes out on ``topics.IMAGE_RAW``."""
+    return encode_image(frame.image, frame.stamp_ns, topics.CAMERA_FRAME_ID)
 
 
 def _rclpy_type(msgtype: str) -> type:

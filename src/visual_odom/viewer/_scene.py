@@ -27,6 +27,9 @@ from ._trajectories import PastRun, TrackRead
 from ._views import bounding_sphere
 from ._world import camera_wxyz_in_display, optical_to_display
 
+Color = tuple[int, int, int]
+"""RGB, 0–255."""
+
 CHUNK_SEGMENTS = 100
 """Segments per line-segments node."""
 FOLLOW_WINDOW = 60
@@ -46,7 +49,7 @@ WORLD = "/world"
 class Polyline:
     """One trajectory as chunked line segments under ``name``; points are display-frame."""
 
-    def __init__(self, scene: viser.SceneApi, name: str, color: tuple[int, int, int]) -> None:
+    def __init__(self, scene: viser.SceneApi, name: str, color: Color) -> None:
         self._scene = scene
         self._name = name
         self._color = color
@@ -184,29 +187,24 @@ class TrajectoryScene:
         scene.add_frame(f"{WORLD}/origin", axes_length=2.0, axes_radius=0.08)
         self.ground_truth = Polyline(scene, f"{WORLD}/ground_truth", GROUND_TRUTH_COLOR)
         self.estimate = Polyline(scene, f"{WORLD}/estimate", ESTIMATE_COLOR)
-        self._gt_pose = scene.add_camera_frustum(
-            f"{WORLD}/ground_truth_pose",
-            fov=np.deg2rad(40.0),
-            aspect=frustum_aspect,
-            scale=GT_FRUSTUM_M,
-            thickness=2.0,
-            thickness_units="screen",
-            color=GROUND_TRUTH_COLOR,
-            visible=False,
-        )
+
+        def frustum(name: str, scale: float, thickness: float, color: Color) -> viser.CameraFrustumHandle:
+            return scene.add_camera_frustum(
+                f"{WORLD}/{name}",
+                fov=np.deg2rad(40.0),
+                aspect=frustum_aspect,
+                scale=scale,
+                thickness=thickness,
+                thickness_units="screen",
+                color=color,
+                visible=False,
+            )
+
+        self._gt_pose = frustum("ground_truth_pose", GT_FRUSTUM_M, 2.0, GROUND_TRUTH_COLOR)
         self._est_marker = scene.add_icosphere(
             f"{WORLD}/estimate_position", radius=0.6, color=ESTIMATE_COLOR, visible=False
         )
-        self._frame_gt = scene.add_camera_frustum(
-            f"{WORLD}/timeline_ground_truth_pose",
-            fov=np.deg2rad(40.0),
-            aspect=frustum_aspect,
-            scale=2.4,
-            thickness=3.0,
-            thickness_units="screen",
-            color=FRAME_MARKER_COLOR,
-            visible=False,
-        )
+        self._frame_gt = frustum("timeline_ground_truth_pose", 2.4, 3.0, FRAME_MARKER_COLOR)
         self._frame_est = scene.add_icosphere(
             f"{WORLD}/timeline_estimate_position", radius=0.8, color=FRAME_MARKER_COLOR, visible=False
         )

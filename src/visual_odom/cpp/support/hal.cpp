@@ -1,6 +1,7 @@
 // The C++ HAL (WebGUI, Frequency): the Python HAL (src/visual_odom/hal.py) over visual_odom's rclcpp.
 // Its node lives in a private context spun on a background thread; the callbacks store, never compute.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <cstdlib>
@@ -10,7 +11,6 @@
 #include <limits>
 #include <map>
 #include <opencv2/imgproc.hpp>
-#include <chrono>
 #include <optional>
 #include <sensor_msgs/msg/camera_info.hpp>
 #include <sensor_msgs/msg/image.hpp>
