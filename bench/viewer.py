@@ -31,6 +31,7 @@ frame with and without the viewer, and the points' cost when both reference stud
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import queue
 import re
@@ -119,13 +120,18 @@ class Pass(NamedTuple):
     cpu_ms_per_frame: float
 
 
-def pass_times(log: Path, number: int) -> list[float]:
-    """Times the student took each frame of its ``number``-th pass (0-based; the stamps going
-    back start a pass)."""
+def passes(log: Path) -> list[list[float]]:
+    """Times the student took each frame, pass by pass (the stamps going back start a pass)."""
     rows = [line.split() for line in log.read_text().splitlines() if line.strip()] if log.exists() else []
     stamps, times = [int(r[0]) for r in rows], [float(r[1]) for r in rows]
     starts = [0] + [i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1]] + [len(stamps)]
-    return times[starts[number] : starts[number + 1]] if number + 1 < len(starts) else []
+    return [times[a:b] for a, b in itertools.pairwise(starts)] if stamps else []
+
+
+def pass_times(log: Path, number: int) -> list[float]:
+    """Times the student took each frame of its ``number``-th pass (0-based)."""
+    found = passes(log)
+    return found[number] if number < len(found) else []
 
 
 def rate_hz(arrivals: list[float]) -> float:
@@ -164,10 +170,8 @@ def free_port() -> int:
 
 
 def passes_done(log: Path) -> int:
-    """Passes begun in the student's log (the stamps going back start one)."""
-    rows = [line.split() for line in log.read_text().splitlines() if line.strip()] if log.exists() else []
-    stamps = [int(r[0]) for r in rows]
-    return (1 if stamps else 0) + sum(stamps[i] < stamps[i - 1] for i in range(1, len(stamps)))
+    """Passes begun in the student's log."""
+    return len(passes(log))
 
 
 def measure_pass(process: subprocess.Popen[str], log: Path, frames: int, begun: int) -> Pass:
