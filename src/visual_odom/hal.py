@@ -10,6 +10,7 @@ from __future__ import annotations
 import atexit
 import math
 import os
+import sys
 import threading
 import time
 from collections import OrderedDict
@@ -91,7 +92,7 @@ class HalClient:
         """After ``init_rclpy`` (importing the HAL), which configured the middleware."""
         self._context = Context()
         rclpy.init(context=self._context)
-        self._node = rclpy.create_node(HAL_NODE_NAME, context=self._context)
+        self._node = rclpy.create_node(HAL_NODE_NAME, context=self._context, start_parameter_services=False)
         self._lock = threading.Condition()
         self._newest_raw: bytes | None = None
         self._received = 0
@@ -252,6 +253,12 @@ class HalClient:
             # A runtime publishes them (its writer is in the graph) and its latched message has
             # not come yet: on 2 loaded cores a student started after a source switch took over
             # 5 s and crashed here, beside a runtime that was serving it.
+            print(
+                f"WebGUI.getCameraMatrix(): still waiting for {topics.CAMERA_INFO.name} "
+                f"(up to {_CAMERA_INFO_RUNTIME_WAIT_S:g} s more): the runtime publishes it",
+                file=sys.stderr,
+                flush=True,
+            )
             with self._lock:
                 found = self._lock.wait_for(known, timeout=_CAMERA_INFO_RUNTIME_WAIT_S)
         if not found:

@@ -11,6 +11,7 @@ from typing import Any, NamedTuple
 
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.callback_groups import CallbackGroup
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import (
@@ -55,9 +56,11 @@ class Topic(NamedTuple):
         module = self.msg_type.__module__.split(".")[0]
         return f"{module}/msg/{self.msg_type.__name__}"
 
-    def publisher(self, node: Node) -> Publisher:
-        """A publisher of this topic with its QoS (so no call site spells a QoS)."""
-        return node.create_publisher(self.msg_type, self.name, self.qos)
+    def publisher(self, node: Node, *, qos_warnings: bool = False) -> Publisher:
+        """A publisher of this topic with its QoS (so no call site spells a QoS);
+        ``qos_warnings``: see ``subscription``."""
+        events = PublisherEventCallbacks(use_default_callbacks=qos_warnings)
+        return node.create_publisher(self.msg_type, self.name, self.qos, event_callbacks=events)
 
     def subscription(
         self,
@@ -67,10 +70,15 @@ class Topic(NamedTuple):
         raw: bool = False,
         callback_group: CallbackGroup | None = None,
         newest_only: bool = False,
+        qos_warnings: bool = False,
     ) -> Subscription:
         """A subscription to this topic with its QoS; ``raw``: the callback gets CDR bytes;
         ``newest_only``: a history of one message (a display, which bounds what a publisher of
-        huge messages can make the middleware hold for us)."""
+        huge messages can make the middleware hold for us); ``qos_warnings``: rclpy's default
+        handlers that log an incompatible QoS or type. Off for the runtime, HAL and viewer, whose
+        QoS are these: only another node can mismatch, and its own rclpy warns it. Each handler
+        is a waitable that rclpy's Python executor walks on every wake; without them the
+        executor's CPU per message halved (0.51 → 0.27 ms)."""
         qos = self.qos
         if newest_only:
             qos = QoSProfile(
@@ -79,8 +87,15 @@ class Topic(NamedTuple):
                 reliability=qos.reliability,
                 durability=qos.durability,
             )
+        events = SubscriptionEventCallbacks(use_default_callbacks=qos_warnings)
         return node.create_subscription(
-            self.msg_type, self.name, callback, qos, raw=raw, callback_group=callback_group
+            self.msg_type,
+            self.name,
+            callback,
+            qos,
+            raw=raw,
+            callback_group=callback_group,
+            event_callbacks=events,
         )
 
 

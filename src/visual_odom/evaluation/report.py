@@ -9,19 +9,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import NamedTuple
+from types import ModuleType
+from typing import TYPE_CHECKING, NamedTuple
 
-import matplotlib
-
-matplotlib.use("Agg")  # before pyplot: files only, never a window
-
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
 
 from ..trajectory import metrics
 from ..types import StampedPose
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 ESTIMATE_COLOUR = "tab:red"
 TRUTH_COLOUR = "tab:green"
@@ -37,6 +35,17 @@ class ReportTitle(NamedTuple):
 
     def text(self) -> str:
         return f"{self.solution} on {self.bag} (scale: {self.scale})"
+
+
+def _pyplot() -> ModuleType:
+    """matplotlib's pyplot on the ``Agg`` backend (files only, never a window), imported when a
+    report is drawn: at import it cost every ``visual-odom`` command 0.3 s of start-up."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # before pyplot
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def _fmt(value: float | int | None, unit: str = "") -> str:
@@ -57,7 +66,7 @@ def report_figure(
     the run's metrics (``scoring.score``), quoted in the legends."""
     est = np.array([p.xyz for p in estimated], dtype=np.float64).reshape(-1, 3)
     ref = np.array([p.xyz for p in truth], dtype=np.float64).reshape(-1, 3)
-    figure = plt.figure(figsize=(15, 9.5), layout="constrained")
+    figure: Figure = _pyplot().figure(figsize=(15, 9.5), layout="constrained")
     grid = figure.add_gridspec(2, 2, width_ratios=(1.1, 1.0))
     top, error, segments = (
         figure.add_subplot(grid[:, 0]),
@@ -186,5 +195,5 @@ def write_figures(figure: Figure, out_dir: Path, stem: str = "report") -> list[P
         figure.savefig(paths[0], dpi=100)
         figure.savefig(paths[1])
     finally:
-        plt.close(figure)
+        _pyplot().close(figure)
     return paths

@@ -178,17 +178,17 @@ class OdometerNode(Node):
         self._lost = False
         self._warned: set[str] = set()
 
-        topics.IMAGE_RAW.subscription(self, self._on_image, raw=True)
-        topics.CAMERA_INFO.subscription(self, self._on_camera_info)
+        topics.IMAGE_RAW.subscription(self, self._on_image, raw=True, qos_warnings=True)
+        topics.CAMERA_INFO.subscription(self, self._on_camera_info, qos_warnings=True)
         if self.settings.scale == "gt":
-            topics.GT_POSE.subscription(self, self._on_truth)
+            topics.GT_POSE.subscription(self, self._on_truth, qos_warnings=True)
             self.create_timer(0.05, self._drain)  # a frame's wait for its ground truth ends
-        self._odometry_pub = ODOMETRY.publisher(self)
-        self._pose_pub = POSE.publisher(self)
-        self._info_pub = INFO.publisher(self)
-        self._estimated_pose_pub = topics.ESTIMATED_POSE.publisher(self)
-        self._estimated_point_pub = topics.ESTIMATED_POINT.publisher(self)
-        self._processing_pub = topics.PROCESSING_TIME.publisher(self)
+        self._odometry_pub = ODOMETRY.publisher(self, qos_warnings=True)
+        self._pose_pub = POSE.publisher(self, qos_warnings=True)
+        self._info_pub = INFO.publisher(self, qos_warnings=True)
+        self._estimated_pose_pub = topics.ESTIMATED_POSE.publisher(self, qos_warnings=True)
+        self._estimated_point_pub = topics.ESTIMATED_POINT.publisher(self, qos_warnings=True)
+        self._processing_pub = topics.PROCESSING_TIME.publisher(self, qos_warnings=True)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         s = self.settings
         self.get_logger().info(

@@ -121,7 +121,9 @@ class Runtime:
         configure_middleware()
         self.context = Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node("visual_odom_runtime", context=self.context)
+        self.node = rclpy.create_node(
+            "visual_odom_runtime", context=self.context, start_parameter_services=False
+        )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.recorder = Recorder(ros_domain_id=self.context.get_domain_id())
@@ -138,6 +140,8 @@ class Runtime:
         self._passthrough: dict[str, object] = {}
         self._estimate_arrived = threading.Condition()
         self._intrinsics: CameraIntrinsics | None = None
+        self._camera_info_msg: object | None = None
+        """The camera info last published (latched), which a new student's HAL is sent again."""
         self._wait_for_listener = wait_for_listener
         self._hold_timeout_s = hold_timeout_s
         self._run = 1
@@ -264,9 +268,17 @@ class Runtime:
         settled = time.monotonic() + DISCOVERY_SETTLE_S
         while time.monotonic() < settled and self._hold_token == token:
             if self._hal_writer_matched():
+                self._announce_camera_again()
                 return
             time.sleep(0.005)  # rclpy offers no event for a matched publisher
         time.sleep(max(0.0, settled - time.monotonic()))
+
+    def _announce_camera_again(self) -> None:
+        """The camera info once more, now that the HAL's reader has matched our writer: a late
+        reader should get the latched message, but a student restarted from the page on 2
+        loaded cores once waited over 30 s in getCameraMatrix() for it; a live one goes at once."""
+        if self._camera_info_msg is not None and self._camera_info_pub is not None:
+            self._camera_info_pub.publish(self._camera_info_msg)
 
     def _hal_writer_matched(self) -> bool:
         """A HAL's estimate writer is in the graph and our reader has matched it."""
@@ -473,6 +485,7 @@ class Runtime:
             msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(first.stamp_ns)
             assert self._camera_info_pub is not None  # frames go out, so it exists
             self._camera_info_pub.publish(msg)
+            self._camera_info_msg = msg
 
     def _on_estimate(self, msg: object) -> None:
         estimate = self._points.point(msg)
