@@ -125,3 +125,37 @@ def test_info_lists_topics_types_counts_and_qos(kitti_bag: Path) -> None:
         "20",
     ):
         assert text in result.stdout
+
+
+@pytest.mark.slow
+def test_a_node_whose_qos_cannot_match_is_named_once_and_a_matching_one_never(
+    kitti_bag: Path,
+    ros_node,  # type: ignore[no-untyped-def]
+) -> None:
+    """rclpy's QoS warnings are off on the runtime's topics (an executor cost); the graph check
+    that stands in for them must name the mismatch, as a student's C++ node would not."""
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import CameraInfo
+
+    from conftest import Cli, free_port
+
+    server = Cli("serve", "--bag", kitti_bag, "--loop", "--port", free_port())
+    try:
+        server.url()
+        best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        ros_node.create_publisher(PointStamped, topics.ESTIMATED_POINT.name, best_effort)
+        server.wait_for(
+            rf"node /test_probe publishes {topics.ESTIMATED_POINT.name} with a QoS that cannot match "
+            r"the runtime's \(Best effort publisher and reliable subscription\), so nothing gets through"
+        )
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        ros_node.create_subscription(Image, topics.IMAGE_RAW.name, lambda _: None, latched)
+        ros_node.create_subscription(
+            CameraInfo, topics.CAMERA_INFO.name, lambda _: None, topics.CAMERA_INFO.qos
+        )
+        server.wait_for(rf"node /test_probe subscribes to {topics.IMAGE_RAW.name} with a QoS")
+    finally:
+        server.stop()
+    said = "".join(server.output)
+    assert said.count(f"publishes {topics.ESTIMATED_POINT.name} with a QoS") == 1  # once, not every 0.5 s
+    assert f"{topics.CAMERA_INFO.name} with a QoS" not in said

@@ -17,8 +17,10 @@ from rclpy.publisher import Publisher
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
+    QoSCompatibility,
     QoSProfile,
     ReliabilityPolicy,
+    qos_check_compatible,
 )
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
@@ -76,9 +78,10 @@ class Topic(NamedTuple):
         ``newest_only``: a history of one message (a display, which bounds what a publisher of
         huge messages can make the middleware hold for us); ``qos_warnings``: rclpy's default
         handlers that log an incompatible QoS or type. Off for the runtime, HAL and viewer, whose
-        QoS are these: only another node can mismatch, and its own rclpy warns it. Each handler
-        is a waitable that rclpy's Python executor walks on every wake; without them the
-        executor's CPU per message halved (0.51 → 0.27 ms)."""
+        QoS are these: the runtime looks for mismatched nodes in the graph instead
+        (``qos_mismatches``); on for a node without a runtime beside it (the odometer). Each
+        handler is a waitable that rclpy's Python executor walks on every wake; without them its
+        CPU per message halved (0.51 → 0.27 ms)."""
         qos = self.qos
         if newest_only:
             qos = QoSProfile(
@@ -97,6 +100,49 @@ class Topic(NamedTuple):
             callback_group=callback_group,
             event_callbacks=events,
         )
+
+
+class QosMismatch(NamedTuple):
+    """Another node's endpoint on one of our topics whose QoS cannot match ours."""
+
+    node: str
+    topic: str
+    publishes: bool
+    """True: it publishes what we read; False: it reads what we publish."""
+    reason: str
+    """rclpy's words, e.g. ``Best effort publisher and reliable subscription``."""
+
+
+_ROS_OWN = ("/parameter_events", "/rosout")
+"""Topics every rclpy node makes: not the exercise's to check."""
+
+
+def qos_mismatches(node: Node) -> list[QosMismatch]:
+    """Other nodes' publishers and subscriptions on ``node``'s topics that exchange nothing with
+    ours: ``qos_check_compatible`` finds an error (not a mere warning). Read from the graph, both
+    sides (our own endpoints as discovered too: rclpy's profile of its own publisher spells the
+    default deadline differently and read as a mismatch), so it also finds nodes whose client
+    library says nothing of it (the C++ subset has no QoS events) while our own topics carry no
+    event handlers (``Topic.subscription``)."""
+    own = (node.get_name(), node.get_namespace())
+    names = {p.topic_name for p in node.publishers} | {s.topic_name for s in node.subscriptions}
+    names -= set(_ROS_OWN)
+    found: list[QosMismatch] = []
+    for topic in sorted(names):
+        for writer in node.get_publishers_info_by_topic(topic):
+            for reader in node.get_subscriptions_info_by_topic(topic):
+                ours = [(e.node_name, e.node_namespace) == own for e in (writer, reader)]
+                if ours[0] == ours[1]:  # a pair of theirs, or of ours: not what we exchange
+                    continue
+                compatibility, reason = qos_check_compatible(writer.qos_profile, reader.qos_profile)
+                if compatibility == QoSCompatibility.ERROR:
+                    peer = reader if ours[0] else writer
+                    name = f"{peer.node_namespace.rstrip('/')}/{peer.node_name}"
+                    words = "; ".join(
+                        part.strip().removeprefix("ERROR: ") for part in reason.split(";") if part.strip()
+                    )
+                    found.append(QosMismatch(name, topic, not ours[0], words))
+    return found
 
 
 # Input: a KITTI bag as recorded, or whatever is published live on these names.

@@ -140,7 +140,7 @@ class Runtime:
         self._passthrough: dict[str, object] = {}
         self._estimate_arrived = threading.Condition()
         self._intrinsics: CameraIntrinsics | None = None
-        self._camera_info_msg: object | None = None
+        self._camera_info_msg: CameraInfo | None = None
         """The camera info last published (latched), which a new student's HAL is sent again."""
         self._wait_for_listener = wait_for_listener
         self._hold_timeout_s = hold_timeout_s
@@ -192,7 +192,9 @@ class Runtime:
         )
         self._spin_thread = threading.Thread(target=self.executor.spin, name="runtime-executor", daemon=True)
         self._closing = threading.Event()
-        self._stall_watch = threading.Thread(target=self._watch_for_stalls, name="stall-watch", daemon=True)
+        self._watch = threading.Thread(target=self._watch_bus_and_student, name="runtime-watch", daemon=True)
+        self._qos_warned: set[tuple[str, str, bool]] = set()
+        """(node, topic, publishes) of the QoS mismatches said."""
 
     # --- life cycle
     def other_runtimes(self, listen_s: float = PEER_DISCOVERY_S) -> list[str]:
@@ -230,8 +232,7 @@ class Runtime:
         self._hold_for_listener(known)
         if self._watcher is not None:
             self._watcher.start()
-        if self.student is not None:
-            self._stall_watch.start()
+        self._watch.start()
 
     def _await_pass_start(self) -> None:
         """Until the walk has read the new pass's first frame and announced its camera (so a
@@ -276,7 +277,8 @@ class Runtime:
     def _announce_camera_again(self) -> None:
         """The camera info once more, now that the HAL's reader has matched our writer: a late
         reader should get the latched message, but a student restarted from the page on 2
-        loaded cores once waited over 30 s in getCameraMatrix() for it; a live one goes at once."""
+        loaded cores once waited over 30 s in getCameraMatrix() for it; a new message to a reader
+        already matched needs no late-joiner delivery."""
         if self._camera_info_msg is not None and self._camera_info_pub is not None:
             self._camera_info_pub.publish(self._camera_info_msg)
 
@@ -393,11 +395,15 @@ class Runtime:
         self.playback.resume()
         self.playback.release()
 
-    def _watch_for_stalls(self) -> None:
-        """Say in the terminal (and the console) when the student's loop stops answering frames,
-        and when it answers again: the words the page shows."""
+    def _watch_bus_and_student(self) -> None:
+        """Say in the terminal (and the console) when a node's QoS cannot match one of our topics,
+        when the student's loop stops answering frames, and when it answers again: the words the
+        page shows."""
         stalled = False
         while not self._closing.wait(STALL_CHECK_S):
+            self._say_qos_mismatches()
+            if self.student is None:
+                continue
             status = self.student_status()
             if status.no_estimate_s is not None and not stalled:
                 name = Path(status.path or "").name
@@ -407,6 +413,20 @@ class Runtime:
             elif stalled and status.no_estimate_s is None and status.state == "running":
                 self._say(f"student code {Path(status.path or '').name} estimates again")
             stalled = status.no_estimate_s is not None
+
+    def _say_qos_mismatches(self) -> None:
+        """Each mismatch once (a node that comes back mismatched is said again)."""
+        found = {(m.node, m.topic, m.publishes): m for m in topics.qos_mismatches(self.node)}
+        for key in sorted(found.keys() - self._qos_warned):
+            mismatch = found[key]
+            verb = "publishes" if mismatch.publishes else "subscribes to"
+            self._say(
+                f"node {mismatch.node} {verb} {mismatch.topic} with a QoS that cannot match the "
+                f"runtime's ({mismatch.reason}), so nothing gets through: use the QoS of the "
+                "README's Topics table (visual_odom.bus.topics)",
+                logging.WARNING,
+            )
+        self._qos_warned = set(found)
 
     def close(self) -> None:
         """Stop everything. The playback thread ends before any source closes under it (a bag's
@@ -484,8 +504,8 @@ class Runtime:
             msg = camera_info_message(intrinsics)
             msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(first.stamp_ns)
             assert self._camera_info_pub is not None  # frames go out, so it exists
-            self._camera_info_pub.publish(msg)
             self._camera_info_msg = msg
+            self._camera_info_pub.publish(msg)
 
     def _on_estimate(self, msg: object) -> None:
         estimate = self._points.point(msg)
@@ -709,7 +729,7 @@ class Runtime:
         intrinsics sent again."""
         self.recorder.reset()
         if source is not None:
-            self._intrinsics = None
+            self._intrinsics = self._camera_info_msg = None
         self.playback.restart(source, held=held)
 
     def use_video(self, path: Path) -> None:

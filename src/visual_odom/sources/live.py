@@ -32,9 +32,9 @@ class LiveSource:
         self._index = 0
         self._images = ImageFrames(topics.KITTI_IMAGE.name)
         self._subscriptions = [
-            topics.KITTI_IMAGE.subscription(node, self._on_image, raw=True, qos_warnings=True),
-            topics.GT_POSE.subscription(node, self._on_pose, qos_warnings=True),
-            topics.KITTI_CAMERA_INFO.subscription(node, self._on_camera_info, qos_warnings=True),
+            topics.KITTI_IMAGE.subscription(node, self._on_image, raw=True),
+            topics.GT_POSE.subscription(node, self._on_pose),
+            topics.KITTI_CAMERA_INFO.subscription(node, self._on_camera_info),
         ]
         self._node = node
 
