@@ -431,8 +431,11 @@ class Runtime:
     def close(self) -> None:
         """Stop everything. The playback thread ends before any source closes under it (a bag's
         sqlite connection closed while that thread reads it aborted the process); only a live
-        source, which blocks that thread while it waits for frames, is closed first."""
+        source, which blocks that thread while it waits for frames, is closed first. The watch
+        ends before the node goes: it reads the graph through it."""
         self._closing.set()
+        if self._watch.is_alive():
+            self._watch.join(timeout=2)
         if self._watcher is not None:
             self._watcher.stop()
         with self._hold_lock:
