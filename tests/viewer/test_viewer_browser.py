@@ -133,8 +133,10 @@ def test_an_uploaded_video_becomes_the_source(page) -> None:  # type: ignore[no-
     wait_for_new_images(page, before, panels=(0,))
 
 
-def test_the_student_code_stops_and_restarts_from_the_page(page) -> None:  # type: ignore[no-untyped-def]
+def test_the_student_code_stops_and_restarts_from_the_page(page, session) -> None:  # type: ignore[no-untyped-def]
     from playwright.sync_api import expect
+
+    cli, _ = session
 
     page.get_by_role("tab", name="Controls").click()
     page.get_by_role("button", name="Stop student").click()
@@ -145,4 +147,10 @@ def test_the_student_code_stops_and_restarts_from_the_page(page) -> None:  # typ
     page.get_by_role("button", name="Run from start").click()
     page.get_by_role("tab", name="Timeline").click()
     expect(page.get_by_text("Student code running")).to_be_visible()
-    expect(page.get_by_text(re.compile(r"Estimates \d+\.\d Hz"))).to_be_visible()  # the new process works
+    try:
+        expect(page.get_by_text(re.compile(r"Estimates \d+\.\d Hz"))).to_be_visible()  # the new process works
+    except AssertionError as err:
+        # Seen in 1 of 3 fresh-clone CI runs (and once before): the restarted template neither
+        # loops nor estimates for 30 s. Where it waits is in its output, which the page's
+        # snapshot lacks.
+        raise AssertionError(f"{err}\nthe run's last output:\n{''.join(cli.output[-30:])}") from None
