@@ -129,19 +129,20 @@ def qos_mismatches(node: Node) -> list[QosMismatch]:
     names -= set(_ROS_OWN)
     found: list[QosMismatch] = []
     for topic in sorted(names):
+        readers = node.get_subscriptions_info_by_topic(topic)
         for writer in node.get_publishers_info_by_topic(topic):
-            for reader in node.get_subscriptions_info_by_topic(topic):
-                ours = [(e.node_name, e.node_namespace) == own for e in (writer, reader)]
-                if ours[0] == ours[1]:  # a pair of theirs, or of ours: not what we exchange
-                    continue
+            we_write = (writer.node_name, writer.node_namespace) == own
+            for reader in readers:
+                if we_write == ((reader.node_name, reader.node_namespace) == own):
+                    continue  # a pair of theirs, or of ours: not what we exchange
                 compatibility, reason = qos_check_compatible(writer.qos_profile, reader.qos_profile)
                 if compatibility == QoSCompatibility.ERROR:
-                    peer = reader if ours[0] else writer
+                    peer = reader if we_write else writer
                     name = f"{peer.node_namespace.rstrip('/')}/{peer.node_name}"
                     words = "; ".join(
                         part.strip().removeprefix("ERROR: ") for part in reason.split(";") if part.strip()
                     )
-                    found.append(QosMismatch(name, topic, not ours[0], words))
+                    found.append(QosMismatch(name, topic, not we_write, words))
     return found
 
 
