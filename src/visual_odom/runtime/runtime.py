@@ -18,6 +18,7 @@ from typing import Literal
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.publisher import Publisher
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Int64MultiArray
@@ -137,7 +138,7 @@ class Runtime:
         self._prepared: tuple[Frame, bytes] | None = None
         """The next frame and its message, encoded while the student worked on the last one."""
         self._sources: dict[str, FrameSource] = {}
-        self._passthrough: dict[str, object] = {}
+        self._passthrough: dict[str, Publisher] = {}
         self._estimate_arrived = threading.Condition()
         self._intrinsics: CameraIntrinsics | None = None
         self._camera_info_msg: CameraInfo | None = None
@@ -283,10 +284,17 @@ class Runtime:
             self._camera_info_pub.publish(self._camera_info_msg)
 
     def _hal_writer_matched(self) -> bool:
-        """A HAL's estimate writer is in the graph and our reader has matched it."""
+        """A HAL's estimate writer is in the graph and our reader has matched it, and each of our
+        input writers has matched every reader the graph shows on its topic. The graph can show
+        the HAL's estimate writer before its readers (discovery sends the two kinds apart): a
+        BEST_EFFORT writer drops what it sends before it matched, and a restarted student's
+        getGT() found no ground truth for its frame (2 of 5 fresh-clone test runs)."""
         writers = self.node.get_publishers_info_by_topic(topics.ESTIMATED_POINT.name)
         matched: int = self._estimate_sub.get_publisher_count()
-        return any(w.node_name == HAL_NODE_NAME for w in writers) and matched >= len(writers)
+        if not (any(w.node_name == HAL_NODE_NAME for w in writers) and matched >= len(writers)):
+            return False
+        inputs = [self._image_pub, self._frame_number_pub, self._camera_info_pub, *self._passthrough.values()]
+        return all(self._matched_every_reader(p) for p in inputs if p is not None)
 
     def _before_pass(self, number: int) -> None:
         """With ``restart_student_each_pass`` (the looping demo), every pass after the first is a
@@ -343,10 +351,14 @@ class Runtime:
         }
         for name, publisher in publishers.items():
             new = [r for r in self._foreign_readers(name) if tuple(r.endpoint_gid) not in known]
-            readers = self.node.get_subscriptions_info_by_topic(name)
-            if new and publisher.get_subscription_count() >= len(readers):  # type: ignore[attr-defined]
+            if new and self._matched_every_reader(publisher):
                 return True
         return False
+
+    def _matched_every_reader(self, publisher: Publisher) -> bool:
+        """Our publisher has matched every reader the graph shows on its topic."""
+        readers = self.node.get_subscriptions_info_by_topic(publisher.topic_name)
+        return int(publisher.get_subscription_count()) >= len(readers)
 
     def _listener_words(self) -> str:
         topic = topics.IMAGE_RAW.name
@@ -477,7 +489,7 @@ class Runtime:
     def _emit(self, item: SourceItem) -> None:
         if item.passthrough is not None:
             name, raw = item.passthrough
-            self._passthrough[name].publish(raw)  # type: ignore[attr-defined]
+            self._passthrough[name].publish(raw)
         if item.ground_truth is not None:
             self.recorder.add_ground_truth(item.ground_truth)
             for listener in self._listeners:
