@@ -83,3 +83,27 @@ def test_encoded_images_are_what_rclpy_reads(pixels: np.ndarray) -> None:
     stamp_ns, decoded = decode_image(raw)
     assert stamp_ns == 7_000_000_123
     np.testing.assert_array_equal(decoded, pixels if pixels.ndim == 3 else np.dstack([pixels] * 3))
+
+
+@pytest.mark.parametrize("frame_id", ["", "c", "cam", "camera_0"])
+@pytest.mark.parametrize("shape", [(3, 5), (3, 5, 3), (2, 7, 3)])
+def test_encoded_images_are_byte_for_byte_rosbags_own(frame_id: str, shape: tuple[int, ...]) -> None:
+    """The fields before ``data`` are serialized without it, so the whole message is checked
+    against rosbags' serializer of the full message, for frame ids of every CDR padding.
+    (Not against rclpy's: Fast CDR leaves padding bytes as it found them.)"""
+    pixels = np.arange(np.prod(shape), dtype=np.uint8).reshape(shape)
+    header = TYPESTORE.types["std_msgs/msg/Header"](
+        stamp=TYPESTORE.types["builtin_interfaces/msg/Time"](sec=7, nanosec=123), frame_id=frame_id
+    )
+    channels = 3 if len(shape) == 3 else 1
+    msg = TYPESTORE.types["sensor_msgs/msg/Image"](
+        header=header,
+        height=shape[0],
+        width=shape[1],
+        encoding="bgr8" if channels == 3 else "mono8",
+        is_bigendian=0,
+        step=shape[1] * channels,
+        data=pixels.reshape(-1),
+    )
+    expected = bytes(TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/Image"))
+    assert encode_image(pixels, 7_000_000_123, frame_id) == expected

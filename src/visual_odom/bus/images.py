@@ -23,6 +23,7 @@ _Image = TYPESTORE.types["sensor_msgs/msg/Image"]
 _Header = TYPESTORE.types["std_msgs/msg/Header"]
 _Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
 IMAGE_TYPE = "sensor_msgs/msg/Image"
+_NO_PIXELS = np.zeros(0, np.uint8)
 
 # encoding -> (channels, dtype, conversion to BGR or None)
 _ENCODINGS: dict[str, tuple[int, type, int | None]] = {
@@ -107,7 +108,11 @@ def header(stamp_ns: int, frame_id: str) -> Any:
 
 
 def encode_image(image: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
-    """A uint8 mono (H×W) or BGR (H×W×3) array -> raw CDR ``sensor_msgs/msg/Image``."""
+    """A uint8 mono (H×W) or BGR (H×W×3) array -> raw CDR ``sensor_msgs/msg/Image``.
+
+    rosbags serializes the fields before ``data`` (``data`` left empty: its CDR ends with the
+    sequence's 4-byte length, 0), and the pixels follow the true length in one copy: a frame
+    went through three copies of its 1.4 MB in ``serialize_cdr`` and ``bytes()`` (1 ms a frame)."""
     image = np.ascontiguousarray(image)
     if image.ndim == 2:
         encoding, channels = "mono8", 1
@@ -121,6 +126,7 @@ def encode_image(image: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
         encoding=encoding,
         is_bigendian=0,
         step=width * channels,
-        data=image.reshape(-1),
+        data=_NO_PIXELS,
     )
-    return bytes(TYPESTORE.serialize_cdr(msg, IMAGE_TYPE))
+    fields = TYPESTORE.serialize_cdr(msg, IMAGE_TYPE)
+    return b"".join((fields[:-4], image.nbytes.to_bytes(4, "little"), image.reshape(-1).data))
