@@ -31,8 +31,29 @@
         </publishMode>
       </qos>
     </data_writer>
+    <!-- Discovery announcements: a new participant announces itself 20 times 50 ms apart (Fast DDS:
+         5 times 100 ms), then every 0.5 s (Fast DDS: 3 s). With Fast DDS's own, a student process that
+         missed the exchange at its start waited for the next announcement: in 13 of 40 evals of a
+         `grade` with 2 jobs its readers matched the runtime's writers 3 s late (0.1-0.2 s otherwise);
+         with the burst alone, 0 of 20; with both, 0 of 16 (and 0.5 s is the most a miss can cost).
+         On this host an announcement is a few hundred bytes. -->
     <participant profile_name="visual_odom_participant" is_default_profile="true">
       <rtps>
+        <builtin>
+          <discovery_config>
+            <initialAnnouncements>
+              <count>20</count>
+              <period>
+                <sec>0</sec>
+                <nanosec>50000000</nanosec>
+              </period>
+            </initialAnnouncements>
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>500000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
+        </builtin>
         <useBuiltinTransports>false</useBuiltinTransports>
         <userTransports>
           <transport_id>visual_odom_shm</transport_id>
