@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 from pathlib import Path
@@ -55,6 +56,29 @@ def test_bag_source_pairs_frames_with_ground_truth(kitti_bag: Path, kitti_dir: P
     offsets = [i.offset_s for i in items]
     assert offsets == sorted(offsets) and offsets[0] == 0.0
     assert source.intrinsics is not None and source.intrinsics.fx == pytest.approx(718.856)
+
+
+def test_a_bag_reads_a_frame_of_a_pass_again_and_a_video_does_not(kitti_bag: Path, video_file: Path) -> None:
+    """The viewer's timeline keeps no copy of a bag's frames: it has the bag read frame k again,
+    on its own thread, while a pass goes on."""
+    source = open_source(bag=kitti_bag, start_s=1.0)
+    assert source.reads_frames_again
+    items = source.items()
+    frames = [item.frame for item in itertools.islice(items, 12) if item.frame is not None]
+    assert source.frame_again(len(frames)) is None  # no pass has reached it yet
+    reads: list[object] = []
+    wanted = (0, len(frames) - 1)
+    reader = threading.Thread(target=lambda: reads.extend(source.frame_again(k) for k in wanted))
+    reader.start()
+    reader.join()
+    for again, frame in zip(reads, (frames[0], frames[-1]), strict=True):
+        assert again is not None and again.number == frame.number and again.stamp_ns == frame.stamp_ns  # type: ignore[attr-defined]
+        np.testing.assert_array_equal(again.image, frame.image)  # type: ignore[attr-defined]
+    rest = [item.frame for item in items if item.frame is not None]  # the pass went on unharmed
+    assert rest and rest[0].number == frames[-1].number + 1
+    video = open_source(video=video_file)
+    next(video.items())
+    assert not video.reads_frames_again and video.frame_again(0) is None
 
 
 def test_bag_start_offset_skips_the_beginning(kitti_bag: Path) -> None:

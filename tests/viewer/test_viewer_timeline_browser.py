@@ -192,7 +192,7 @@ def test_the_timeline_shows_frame_k_as_the_bag_has_it(page, session: Session) ->
         assert small.shape == shown.shape
         differences.append(float(np.mean(np.abs(small.astype(np.float32) - shown))))
     assert int(np.argmin(differences)) == k
-    assert differences[k] < 6.0  # two JPEG passes (the store, then viewer), nothing more
+    assert differences[k] < 6.0  # read again from the bag, then viser's JPEG, nothing more
     page.mouse.move(300, 600)  # no tooltip over the plot
     page.screenshot(path=str(SCREENSHOTS / "timeline.png"))
 

@@ -345,6 +345,18 @@ def test_the_frame_store_numbers_frames_keeps_jpegs_bounded_and_restarts_with_th
     assert store.generation == generation + 1 and store.count() == 1 and store.frame_of(1 * SEC) == 0
 
 
+def test_frames_a_source_reads_again_are_numbered_without_a_jpeg() -> None:
+    store = FrameStore()
+    store.add_frame(10 * SEC, source_number=4)
+    store.add("debug", 10 * SEC, b"d" * 100)
+    store.add("input", 11 * SEC, b"i" * 100)  # a source that cannot: its JPEG is kept
+    assert store.count() == 2 and store.frame_of(10 * SEC) == 0 and store.source_number(0) == 4
+    assert store.jpeg("input", 0) is None and store.jpeg("debug", 0) == b"d" * 100
+    assert store.source_number(1) is None and store.kept_bytes() == 200
+    store.add_frame(1 * SEC, source_number=0)  # the stamps went back: a new run
+    assert store.count() == 1 and store.source_number(0) == 0
+
+
 def test_the_console_caps_each_line_and_its_total_size(server) -> None:  # type: ignore[no-untyped-def]
     console = ConsolePanel(server.gui, max_lines=300, max_line_chars=2000, max_chars=10_000)
     for _ in range(100):

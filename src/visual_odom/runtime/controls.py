@@ -11,10 +11,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Literal, NamedTuple, Protocol
 
-import numpy as np
-
 from ..sources import SourceKind
-from ..types import StampedPose
+from ..types import Frame, StampedPose
 
 StudentState = Literal["none", "running", "finished", "crashed", "stopped", "could not start"]
 """No student file; its process runs; it ended by itself with exit code 0; it ended otherwise
@@ -143,12 +141,18 @@ class RuntimeControls(Protocol):
         of its own: read the topics instead."""
         ...
 
+    def input_frame(self, number: int) -> Frame | None:
+        """Frame ``number`` of the current source, read from it again (``FrameSource.frame_again``:
+        a bag); None when the source cannot."""
+        ...
+
 
 class RuntimeListener(Protocol):
     """What a viewer in the runtime's process is handed, on the runtime's threads (store only)."""
 
-    def on_frame(self, stamp_ns: int, bgr: np.ndarray) -> None:
-        """A frame just sent (the array is not changed after)."""
+    def on_frame(self, frame: Frame, source_keeps_it: bool) -> None:
+        """A frame just sent (its array is not changed after); ``source_keeps_it``: the source
+        can read it again (``RuntimeControls.input_frame``), so a listener need keep no copy."""
 
     def on_ground_truth(self, truth: StampedPose) -> None:
         """A ground-truth pose just sent (before its frame)."""

@@ -501,8 +501,9 @@ class Runtime:
             prepared, self._prepared = self._prepared, None
             message = prepared[1] if prepared is not None and prepared[0] is frame else _image_message(frame)
             self._image_pub.publish(message)
+            source_keeps_it = self.playback.source.reads_frames_again
             for listener in self._listeners:
-                listener.on_frame(frame.stamp_ns, frame.image)
+                listener.on_frame(frame, source_keeps_it)
 
     def _pass_start(self, source: FrameSource, first: Frame) -> None:
         """The walk read a pass's first frame (playback thread): announce the camera first."""
@@ -781,6 +782,9 @@ class Runtime:
             return False
         self._listeners.append(listener)
         return True
+
+    def input_frame(self, number: int) -> Frame | None:
+        return self.playback.source.frame_again(number)
 
 
 def _image_message(frame: Frame) -> bytes:

@@ -49,8 +49,17 @@ class FrameSource(Protocol):
     has_ground_truth: bool
     passthrough_topics: list[PassthroughTopic]
 
+    reads_frames_again: bool
+    """Whether ``frame_again`` can read a frame a pass has yielded (a bag can; a video, whose
+    seeking is not frame-exact, and live topics cannot): the viewer then keeps no copy of it."""
+
     def items(self) -> Iterator[SourceItem]:
         """A fresh pass over the source from its start (so a restart is another call)."""
+        ...
+
+    def frame_again(self, number: int) -> Frame | None:
+        """Frame ``number`` of the passes so far, read from the source again (any thread); None
+        when it cannot (see ``reads_frames_again``) or no pass has reached that frame."""
         ...
 
     def close(self) -> None: ...

@@ -11,12 +11,13 @@ from ..bus.images import image_to_bgr
 from ..bus.messages import pose_to_stamped
 from ..calibration import intrinsics_from_camera_info
 from ..errors import BagError, ImageEncodingError
-from ..types import CameraIntrinsics
+from ..types import CameraIntrinsics, Frame
 from ._base import ImageFrames, PassthroughTopic, SourceItem, SourceKind
 
 
 class BagSource:
     kind: SourceKind = "bag"
+    reads_frames_again = True
 
     def __init__(self, path: str | Path, start_s: float = 0.0, max_frames: int | None = None) -> None:
         self.reader = BagReader(path)
@@ -34,6 +35,8 @@ class BagSource:
             PassthroughTopic(topic.name, topic.msgtype, topic.qos) for topic in self.reader.topics.values()
         ]
         self.intrinsics = self._recorded_intrinsics()
+        self._frame_log_ns: list[int] = []
+        """Log time of each frame a pass has yielded, by number (8 bytes a frame)."""
         self._check_first_frame()
 
     def _check_first_frame(self) -> None:
@@ -105,6 +108,8 @@ class BagSource:
                 while next_truth < len(truths) and truths[next_truth].ground_truth.stamp_ns <= frame.stamp_ns:  # type: ignore[union-attr]
                     yield truths[next_truth]._replace(offset_s=offset_s)
                     next_truth += 1
+                if index == len(self._frame_log_ns):
+                    self._frame_log_ns.append(log_ns)
                 yield item._replace(frame=frame)
                 index += 1
                 # the next frame's truth: the first pose stamped after this frame
@@ -113,6 +118,22 @@ class BagSource:
                     next_truth += 1
                 continue
             yield item
+
+    def frame_again(self, number: int) -> Frame | None:
+        """Read with a reader of its own (a pass may be reading on another thread): the first
+        image message at the frame's log time, 10–20 ms for a KITTI frame."""
+        if not 0 <= number < len(self._frame_log_ns):
+            return None
+        name = topics.KITTI_IMAGE.name
+        with BagReader(self.reader.path) as reader:
+            messages = reader.messages([name], start_ns=self._frame_log_ns[number])
+            try:
+                found = next(messages, None)
+            finally:
+                messages.close()
+            if found is None:
+                return None
+            return ImageFrames(name).frame(reader.deserialize(found[2], self.image_topic.msgtype), number)
 
     def close(self) -> None:
         self.reader.close()

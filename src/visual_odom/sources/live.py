@@ -11,7 +11,7 @@ from ..bus import topics
 from ..bus.images import IMAGE_TYPE, TYPESTORE
 from ..bus.messages import pose_to_stamped
 from ..calibration import intrinsics_from_camera_info
-from ..types import CameraIntrinsics
+from ..types import CameraIntrinsics, Frame
 from ._base import ImageFrames, PassthroughTopic, SourceItem, SourceKind
 
 _STOP = None
@@ -19,6 +19,7 @@ _STOP = None
 
 class LiveSource:
     kind: SourceKind = "live"
+    reads_frames_again = False
     name = "live KITTI topics"
     frame_count: int | None = None
     """Live input has no known end."""
@@ -61,6 +62,10 @@ class LiveSource:
         self._index = 0
         while (item := self._queue.get()) is not _STOP:
             yield item
+
+    def frame_again(self, number: int) -> Frame | None:
+        """None: live topics are gone once sent."""
+        return None
 
     def close(self) -> None:
         self._put(_STOP)

@@ -19,6 +19,7 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 class VideoSource:
     kind: SourceKind = "video"
+    reads_frames_again = False
     intrinsics: CameraIntrinsics | None = None
     """A video carries no calibration: the runtime estimates it from the frame size."""
     has_ground_truth = False
@@ -67,6 +68,10 @@ class VideoSource:
                 index += 1
         finally:
             capture.release()
+
+    def frame_again(self, number: int) -> Frame | None:
+        """None: seeking a video is not frame-exact."""
+        return None
 
     def close(self) -> None:
         """Nothing stays open between passes."""

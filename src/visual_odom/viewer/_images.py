@@ -5,7 +5,9 @@ when the worker falls behind), and the runtime hands its own input frames over a
 (``offer_frame``: taking 1.4 MB back from the bus, in the process that sent it, cost more than
 all the rest of the viewer); one worker thread decodes and scales each frame, keeps its JPEG
 in the timeline's ``FrameStore`` and, at a bounded rate, hands the newest image to viser, which
-JPEG-encodes it again on that same thread. Viser keeps only the newest value of an image for
+JPEG-encodes it again on that same thread. A frame its source reads again (a bag's input) is
+not kept: only the newest is scaled, when the panel's update comes due, and the timeline has
+the source read frame k again (``input_again``). Viser keeps only the newest value of an image for
 each tab, so a slow browser skips frames instead of queueing them, and nothing here can hold
 up a publisher. While the timeline shows an earlier frame (``show_frame``) the panels hold it.
 
@@ -21,6 +23,7 @@ import textwrap
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -100,8 +103,9 @@ class _Panel:
         """Raw messages, or (stamp, BGR, published size) of frames handed over or scaled on arrival."""
         self.reported: set[str] = set()
         """Kinds of problem already logged (each once per panel)."""
-        self.newest_rgb: np.ndarray | None = None
-        """Newest frame processed but not yet shown (the rate limit held it)."""
+        self.newest_bgr: np.ndarray | None = None
+        """Newest frame (BGR, scaled when it was kept, else as handed over) not yet shown (the
+        rate limit held it): converted for display only when it goes up."""
         self.newest_stamp_ns: int | None = None
         self.dropped = 0
         self.next_due = 0.0
@@ -124,9 +128,13 @@ class ImagePanels:
         handles: dict[PanelName, viser.GuiImageHandle],
         store: FrameStore,
         max_rate_hz: float = MAX_RATE_HZ,
+        input_again: Callable[[int], np.ndarray | None] | None = None,
     ) -> None:
+        """``input_again(k)``: input frame k read from its source again (BGR), for the frames
+        ``offer_frame`` was told not to keep; None when it cannot be had."""
         self._panels = {name: _Panel(handle) for name, handle in handles.items()}
         self._store = store
+        self._input_again = input_again
         self._held: int | None = None  # the frame the timeline shows, None: live
         self._period = 1.0 / max_rate_hz
         self._cond = threading.Condition()
@@ -163,9 +171,19 @@ class ImagePanels:
         self._queue(panel, pending)
         return stamp_ns
 
-    def offer_frame(self, name: PanelName, stamp_ns: int, bgr: np.ndarray) -> None:
-        """Queue a frame this process has as an array (not to be changed after)."""
-        self._queue(self._panels[name], (stamp_ns, bgr, (bgr.shape[1], bgr.shape[0])))
+    def offer_frame(self, name: PanelName, stamp_ns: int, bgr: np.ndarray, *, keep: bool = True) -> None:
+        """Queue a frame this process has as an array (not to be changed after). Not to
+        ``keep`` (its source reads it again): no JPEG for the store, and nothing done with it
+        unless it is the newest when the panel's next update comes due."""
+        if keep:
+            self._queue(self._panels[name], (stamp_ns, bgr, (bgr.shape[1], bgr.shape[0])))
+            return
+        panel = self._panels[name]
+        with self._cond:
+            panel.error = None
+            panel.newest_bgr, panel.newest_stamp_ns = bgr, stamp_ns
+            panel.size = (bgr.shape[1], bgr.shape[0])
+            self._cond.notify()
 
     def _queue(self, panel: _Panel, pending: bytes | tuple[int, np.ndarray, tuple[int, int]]) -> None:
         with self._cond:
@@ -199,16 +217,24 @@ class ImagePanels:
                     panel.next_due = 0.0  # the newest frame goes up at once
                     self._cond.notify()
                 continue
-            jpeg = self._store.jpeg(name, frame)
-            found[name] = jpeg is not None
-            if jpeg is None:
+            bgr = self._stored(name, frame)
+            found[name] = bgr is not None
+            if bgr is None:
                 what = "input image" if name == "input" else "debug image"
                 panel.handle.image = placeholder(f"no {what} kept for frame {frame}")
                 continue
-            bgr = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
-            assert bgr is not None  # we encoded it
-            panel.handle.image = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            panel.handle.image = display_rgb(bgr)
         return found
+
+    def _stored(self, name: PanelName, frame: int) -> np.ndarray | None:
+        """Frame ``frame``'s image for the panel: its JPEG decoded, or read again from the source."""
+        jpeg = self._store.jpeg(name, frame)
+        if jpeg is not None:
+            decoded: np.ndarray | None = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+            return decoded
+        if name == "input" and self._input_again is not None:
+            return self._input_again(frame)
+        return None
 
     def dropped(self, name: PanelName) -> int:
         """Messages the worker could not keep up with (their frames are not in the store)."""
@@ -277,7 +303,7 @@ class ImagePanels:
                 held_back = [
                     (name, p)
                     for name, p in self._panels.items()
-                    if p.newest_rgb is not None and self._held is None
+                    if p.newest_bgr is not None and self._held is None
                 ]
                 due = [(name, p) for name, p in held_back if p.next_due <= now]
                 if due:
@@ -292,12 +318,13 @@ class ImagePanels:
             if raw is not None and not self._take(name, panel, raw):
                 continue
             with self._cond:
-                rgb, now = panel.newest_rgb, time.monotonic()
-                if rgb is None or self._held is not None or panel.next_due > now:
+                bgr, now = panel.newest_bgr, time.monotonic()
+                if bgr is None or self._held is not None or panel.next_due > now:
                     continue
-                panel.newest_rgb = None
+                panel.newest_bgr = None
                 panel.next_due = now + self._period
                 stamp_ns = panel.newest_stamp_ns
+            rgb = display_rgb(bgr)
             panel.handle.image = rgb
             with self._cond:
                 panel.last_rgb, panel.note = rgb, None
@@ -323,7 +350,7 @@ class ImagePanels:
             self._store.add(name, stamp_ns, jpeg.tobytes())
         with self._cond:
             panel.error = None
-            panel.newest_rgb = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+            panel.newest_bgr = small
             panel.newest_stamp_ns = stamp_ns
             panel.size = size
         return True

@@ -3,10 +3,10 @@
 Threads: the runtime hands over what it sends and receives itself (input frames, ground truth,
 estimates: ``RuntimeListener``, on its playback and executor threads), and its executor runs our
 subscription callbacks for what only the student sends (debug images, loop rate, 3D points);
-both only store what arrived. The images thread encodes the panels and keeps
-every frame's JPEG for the timeline; the refresh thread draws the scene (20 Hz), the status
-and the follow camera (5 Hz), errors, hints and alignment (2 Hz) and the console. Viser's own
-threads serve the page and run the control handlers.
+both only store what arrived. The images thread encodes the panels and keeps every frame's
+JPEG for the timeline (but a bag's input frames, which it reads again); the refresh thread
+draws the scene (20 Hz), the status and the follow camera (5 Hz), errors, hints and alignment
+(2 Hz) and the console. Viser's own threads serve the page and run the control handlers.
 
 Page, top to bottom: Scene (legend, follow, fit all, top view), Images, the status lines, then
 the tabs Timeline (errors, error plot, frame slider, step buttons, hints), Controls and Console.
@@ -36,7 +36,7 @@ from ..bus import topics
 from ..bus.messages import FiniteMessages
 from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
 from ..trajectory.metrics import Alignment, umeyama_alignment
-from ..types import StampedPose
+from ..types import Frame, StampedPose
 from . import _hints as hints
 from ._controls import MAX_UPLOAD_BYTES, Controls
 from ._frames import FrameStore
@@ -190,7 +190,9 @@ class Viewer:
             input_image = gui.add_image(waiting_input, label="Input", format="jpeg", jpeg_quality=quality)
             waiting_debug = placeholder(NO_DEBUG_IMAGE)
             debug_image = gui.add_image(waiting_debug, label="Debug", format="jpeg", jpeg_quality=quality)
-        self._images = ImagePanels({"input": input_image, "debug": debug_image}, self._frames)
+        self._images = ImagePanels(
+            {"input": input_image, "debug": debug_image}, self._frames, input_again=self._input_again
+        )
         self._status = StatusPanel(gui)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Timeline", viser.Icon.TIMELINE):
@@ -245,10 +247,20 @@ class Viewer:
 
     # --- what the runtime in this process hands over (``RuntimeListener``): taking its own
     # 1.4 MB frames back from the bus cost its process more than the rest of the viewer
-    def on_frame(self, stamp_ns: int, bgr: np.ndarray) -> None:
-        self._images.offer_frame("input", stamp_ns, bgr)
-        self._store.add_frame(stamp_ns)
+    def on_frame(self, frame: Frame, source_keeps_it: bool) -> None:
+        if source_keeps_it:  # read again for the timeline: no JPEG of it here
+            self._frames.add_frame(frame.stamp_ns, frame.number)
+        self._images.offer_frame("input", frame.stamp_ns, frame.image, keep=not source_keeps_it)
+        self._store.add_frame(frame.stamp_ns)
         self._count_frame()
+
+    def _input_again(self, frame: int) -> np.ndarray | None:
+        """Input frame ``frame`` read from the source again, if the source still has that one."""
+        number, stamp_ns = self._frames.source_number(frame), self._frames.stamp(frame)
+        if number is None:
+            return None
+        again = self._controls.input_frame(number)
+        return again.image if again is not None and again.stamp_ns == stamp_ns else None
 
     def _count_frame(self) -> None:
         now = time.monotonic()
