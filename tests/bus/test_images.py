@@ -85,7 +85,7 @@ def test_encoded_images_are_what_rclpy_reads(pixels: np.ndarray) -> None:
     np.testing.assert_array_equal(decoded, pixels if pixels.ndim == 3 else np.dstack([pixels] * 3))
 
 
-@pytest.mark.parametrize("frame_id", ["", "c", "cam", "camera_0"])
+@pytest.mark.parametrize("frame_id", ["", "c", "ca", "cam", "camera_0"])
 @pytest.mark.parametrize("shape", [(3, 5), (3, 5, 3), (2, 7, 3)])
 def test_encoded_images_are_byte_for_byte_rosbags_own(frame_id: str, shape: tuple[int, ...]) -> None:
     """The fields before ``data`` are serialized without it, so the whole message is checked
@@ -107,3 +107,5 @@ def test_encoded_images_are_byte_for_byte_rosbags_own(frame_id: str, shape: tupl
     )
     expected = bytes(TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/Image"))
     assert encode_image(pixels, 7_000_000_123, frame_id) == expected
+    wider = np.repeat(pixels, 2, axis=1)[:, ::2]  # the same pixels, not contiguous
+    assert not wider.flags.c_contiguous and encode_image(wider, 7_000_000_123, frame_id) == expected

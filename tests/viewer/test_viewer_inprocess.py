@@ -144,9 +144,6 @@ class FakeControls:
     def add_listener(self, listener: object) -> bool:
         return False  # the tests publish frames, truth and estimates on the topics themselves
 
-    def input_frame(self, number: int) -> None:
-        return None  # frames come from the topics: the viewer keeps its own JPEGs
-
     def print(self, line: str) -> None:
         for listener in self.listeners:
             listener(line)

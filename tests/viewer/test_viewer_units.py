@@ -12,6 +12,7 @@ import viser.transforms as vtf
 
 from visual_odom.runtime.controls import SourceStatus, StudentStatus
 from visual_odom.trajectory.metrics import ate_sim3_rmse_m
+from visual_odom.types import Frame
 from visual_odom.viewer._controls import UploadFolder, page_name, sanitized_filename, upload_problem
 from visual_odom.viewer._frames import FrameStore
 from visual_odom.viewer._hints import (
@@ -333,28 +334,33 @@ def test_hints_say_what_to_look_at_in_one_line_with_the_frame() -> None:
 def test_the_frame_store_numbers_frames_keeps_jpegs_bounded_and_restarts_with_the_stamps() -> None:
     store = FrameStore(max_frames=5, max_bytes=10_000)
     for k in range(8):
+        assert store.add_frame((10 + k) * SEC) == k
         assert store.add("input", (10 + k) * SEC, b"i" * 100) == k
         store.add("debug", (10 + k) * SEC, b"d" * 100)
     assert store.count() == 8 and store.newest() == 7 and store.frame_of(12 * SEC) == 2
     assert store.jpeg("input", 2) is None and store.jpeg("input", 3) == b"i" * 100  # the last five kept
     assert store.jpeg("debug", 7) == b"d" * 100 and store.kept_bytes() == 1000
+    store.add_frame(20 * SEC)
     store.add("input", 20 * SEC, b"x" * 9_950)
     assert store.kept_bytes() <= 10_000
     generation = store.generation
-    store.add("input", 1 * SEC, b"i")  # the stamps went back: a new run
+    store.add_frame(1 * SEC)  # the stamps went back: a new run
     assert store.generation == generation + 1 and store.count() == 1 and store.frame_of(1 * SEC) == 0
 
 
-def test_frames_a_source_reads_again_are_numbered_without_a_jpeg() -> None:
+def test_frames_a_source_reads_again_keep_the_means_to_read_them_instead_of_a_jpeg() -> None:
     store = FrameStore()
-    store.add_frame(10 * SEC, source_number=4)
+    frame = Frame(4, 10 * SEC, np.zeros((2, 2, 3), np.uint8))
+    assert store.add_frame(10 * SEC, again=lambda: frame) == 0
     store.add("debug", 10 * SEC, b"d" * 100)
-    store.add("input", 11 * SEC, b"i" * 100)  # a source that cannot: its JPEG is kept
-    assert store.count() == 2 and store.frame_of(10 * SEC) == 0 and store.source_number(0) == 4
-    assert store.jpeg("input", 0) is None and store.jpeg("debug", 0) == b"d" * 100
-    assert store.source_number(1) is None and store.kept_bytes() == 200
-    store.add_frame(1 * SEC, source_number=0)  # the stamps went back: a new run
-    assert store.count() == 1 and store.source_number(0) == 0
+    assert store.add_frame(11 * SEC) == 1  # a source that cannot: its JPEG comes, and is kept
+    store.add("input", 11 * SEC, b"i" * 100)
+    again = store.again(0)
+    assert again is not None and again() is frame and store.jpeg("input", 0) is None
+    assert store.jpeg("debug", 0) == b"d" * 100 and store.again(1) is None and store.kept_bytes() == 200
+    assert store.add_frame(1 * SEC) == 0  # the stamps went back: a new run
+    assert store.add("input", 12 * SEC, b"late") is None  # the last run's JPEG, late: dropped
+    assert store.count() == 1 and store.again(0) is None and store.jpeg("input", 0) is None
 
 
 def test_the_console_caps_each_line_and_its_total_size(server) -> None:  # type: ignore[no-untyped-def]

@@ -128,5 +128,5 @@ def encode_image(image: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
         step=width * channels,
         data=_NO_PIXELS,
     )
-    fields = TYPESTORE.serialize_cdr(msg, IMAGE_TYPE)
+    fields = TYPESTORE.serialize_cdr(msg, IMAGE_TYPE, little_endian=True)  # as the length below
     return b"".join((fields[:-4], image.nbytes.to_bytes(4, "little"), image.reshape(-1).data))

@@ -19,6 +19,9 @@ StudentState = Literal["none", "running", "finished", "crashed", "stopped", "cou
 (an exception, an exit code, a signal); we stopped it; it could not be started (its file is
 missing or does not compile)."""
 
+FrameAgain = Callable[[], Frame | None]
+"""Reads one frame from its source again (None if it cannot be had any more)."""
+
 STALL_S = 3.0
 """A running student with frames coming and no estimate for this long reads "no estimate for N s"."""
 
@@ -141,18 +144,14 @@ class RuntimeControls(Protocol):
         of its own: read the topics instead."""
         ...
 
-    def input_frame(self, number: int) -> Frame | None:
-        """Frame ``number`` of the current source, read from it again (``FrameSource.frame_again``:
-        a bag); None when the source cannot."""
-        ...
-
 
 class RuntimeListener(Protocol):
     """What a viewer in the runtime's process is handed, on the runtime's threads (store only)."""
 
-    def on_frame(self, frame: Frame, source_keeps_it: bool) -> None:
-        """A frame just sent (its array is not changed after); ``source_keeps_it``: the source
-        can read it again (``RuntimeControls.input_frame``), so a listener need keep no copy."""
+    def on_frame(self, frame: Frame, again: FrameAgain | None) -> None:
+        """A frame just sent (its array is not changed after); ``again`` reads it from its own
+        source again (a bag's frames: ``FrameSource.frame_again``), so a listener need keep no
+        copy; None when the source cannot."""
 
     def on_ground_truth(self, truth: StampedPose) -> None:
         """A ground-truth pose just sent (before its frame)."""

@@ -12,6 +12,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Literal
 
@@ -136,6 +137,8 @@ class Runtime:
         self._console_listeners: list[Callable[[str], None]] = []
         self._listeners: list[RuntimeListener] = []
         self._prepared: tuple[Frame, bytes] | None = None
+        self._walked_source: FrameSource | None = None
+        """The source of the pass being walked (set on the playback thread at each pass start)."""
         """The next frame and its message, encoded while the student worked on the last one."""
         self._sources: dict[str, FrameSource] = {}
         self._passthrough: dict[str, Publisher] = {}
@@ -501,12 +504,18 @@ class Runtime:
             prepared, self._prepared = self._prepared, None
             message = prepared[1] if prepared is not None and prepared[0] is frame else _image_message(frame)
             self._image_pub.publish(message)
-            source_keeps_it = self.playback.source.reads_frames_again
+            walked = self._walked_source
+            again = (
+                partial(walked.frame_again, frame.number)
+                if walked is not None and walked.reads_frames_again
+                else None
+            )
             for listener in self._listeners:
-                listener.on_frame(frame, source_keeps_it)
+                listener.on_frame(frame, again)
 
     def _pass_start(self, source: FrameSource, first: Frame) -> None:
         """The walk read a pass's first frame (playback thread): announce the camera first."""
+        self._walked_source = source  # the frames emitted next are its (playback.source may switch)
         if self._bridge:
             self._publish_intrinsics(source, first)
         self._pass_started.set()
@@ -782,9 +791,6 @@ class Runtime:
             return False
         self._listeners.append(listener)
         return True
-
-    def input_frame(self, number: int) -> Frame | None:
-        return self.playback.source.frame_again(number)
 
 
 def _image_message(frame: Frame) -> bytes:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -13,6 +15,8 @@ from ..calibration import intrinsics_from_camera_info
 from ..errors import BagError, ImageEncodingError
 from ..types import CameraIntrinsics, Frame
 from ._base import ImageFrames, PassthroughTopic, SourceItem, SourceKind
+
+log = logging.getLogger(__name__)
 
 
 class BagSource:
@@ -37,6 +41,8 @@ class BagSource:
         self.intrinsics = self._recorded_intrinsics()
         self._frame_log_ns: list[int] = []
         """Log time of each frame a pass has yielded, by number (8 bytes a frame)."""
+        self._again_lock = threading.Lock()
+        self._again_reader: BagReader | None = None
         self._check_first_frame()
 
     def _check_first_frame(self) -> None:
@@ -120,20 +126,33 @@ class BagSource:
             yield item
 
     def frame_again(self, number: int) -> Frame | None:
-        """Read with a reader of its own (a pass may be reading on another thread): the first
-        image message at the frame's log time, 10–20 ms for a KITTI frame."""
+        """With a reader of its own (the pass reads on another thread), opened on first use:
+        50–90 ms, a frame then 2–3 ms. None, logged, when the bag cannot be read any more
+        (moved, rewritten)."""
         if not 0 <= number < len(self._frame_log_ns):
             return None
         name = topics.KITTI_IMAGE.name
-        with BagReader(self.reader.path) as reader:
-            messages = reader.messages([name], start_ns=self._frame_log_ns[number])
+        with self._again_lock:
             try:
-                found = next(messages, None)
-            finally:
-                messages.close()
-            if found is None:
+                if self._again_reader is None:
+                    self._again_reader = BagReader(self.reader.path)
+                reader = self._again_reader
+                messages = reader.messages([name], start_ns=self._frame_log_ns[number])
+                try:
+                    found = next(messages, None)
+                finally:
+                    messages.close()
+                if found is None:
+                    return None
+                msg = reader.deserialize(found[2], self.image_topic.msgtype)
+            except (BagError, OSError) as err:
+                log.warning("%s: frame %d cannot be read again: %s", self.name, number, err)
                 return None
-            return ImageFrames(name).frame(reader.deserialize(found[2], self.image_topic.msgtype), number)
+        return ImageFrames(name).frame(msg, number)
 
     def close(self) -> None:
         self.reader.close()
+        with self._again_lock:
+            if self._again_reader is not None:
+                self._again_reader.close()
+                self._again_reader = None

@@ -5,7 +5,12 @@ when an input stamp goes back in time, as the trajectories do. The JPEGs of the 
 student's debug image (matched by stamp) are kept for the last ``MAX_FRAMES`` frames and at
 most ``MAX_BYTES`` in all; the stamp of every frame of the run is kept (8 bytes a frame), so a
 frame's number is known for as long as the run lasts. An input frame that its source can read
-again (a bag's) is kept as its number in the source instead of a JPEG (``add_frame``).
+again (a bag's) keeps, instead of a JPEG, the means to read it (``FrameAgain``, from its own
+source: a switch to another source leaves it right).
+
+Input frames join the run in the order they came (``add_frame``, on the thread that hands them
+over), not when the images thread gets to their JPEG: a late JPEG of an earlier run's frame is
+dropped instead of starting the run over.
 """
 
 from __future__ import annotations
@@ -13,6 +18,8 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from typing import Literal
+
+from ..runtime.controls import FrameAgain
 
 MAX_FRAMES = 2000
 MAX_BYTES = 160 * 2**20
@@ -33,15 +40,28 @@ class FrameStore:
         self._stamps: list[int] = []
         self._index_of: dict[int, int] = {}
         self._jpegs: OrderedDict[tuple[PanelName, int], bytes] = OrderedDict()
-        self._source_numbers: dict[int, int] = {}
-        """Source number by stamp, of the input frames added without a JPEG."""
+        self._agains: dict[int, FrameAgain] = {}
+        """By stamp: how to read again the input frames added without a JPEG."""
         self._bytes = 0
 
-    def add(self, panel: PanelName, stamp_ns: int, jpeg: bytes) -> int | None:
-        """Keep a frame's JPEG; for ``input``, the frame joins the run. Its number, if known."""
+    def add_frame(self, stamp_ns: int, again: FrameAgain | None = None) -> int:
+        """Input frame ``stamp_ns`` joins the run (a stamp before the last starts a new run);
+        ``again`` reads it from its source instead of a JPEG. Its number."""
         with self._lock:
-            if panel == "input":
-                self._join(stamp_ns)
+            if self._stamps and stamp_ns < self._stamps[-1]:
+                self._clear()
+            if stamp_ns not in self._index_of:
+                self._index_of[stamp_ns] = len(self._stamps)
+                self._stamps.append(stamp_ns)
+            if again is not None:
+                self._agains[stamp_ns] = again
+            return self._index_of[stamp_ns]
+
+    def add(self, panel: PanelName, stamp_ns: int, jpeg: bytes) -> int | None:
+        """Keep a frame's JPEG (an input one only for a frame of this run); its number, if known."""
+        with self._lock:
+            if panel == "input" and stamp_ns not in self._index_of:
+                return None
             key = (panel, stamp_ns)
             old = self._jpegs.pop(key, None)
             self._bytes += len(jpeg) - (len(old) if old is not None else 0)
@@ -49,25 +69,12 @@ class FrameStore:
             self._evict()
             return self._index_of.get(stamp_ns)
 
-    def add_frame(self, stamp_ns: int, source_number: int) -> None:
-        """An input frame joins the run without a JPEG: its source reads it again by number."""
-        with self._lock:
-            self._join(stamp_ns)
-            self._source_numbers[stamp_ns] = source_number
-
-    def _join(self, stamp_ns: int) -> None:
-        if self._stamps and stamp_ns < self._stamps[-1]:
-            self._clear()
-        if stamp_ns not in self._index_of:
-            self._index_of[stamp_ns] = len(self._stamps)
-            self._stamps.append(stamp_ns)
-
-    def source_number(self, frame: int) -> int | None:
-        """The source's number of input frame ``frame`` when it was added without a JPEG."""
+    def again(self, frame: int) -> FrameAgain | None:
+        """How to read input frame ``frame`` from its source, when it was added without a JPEG."""
         with self._lock:
             if not 0 <= frame < len(self._stamps):
                 return None
-            return self._source_numbers.get(self._stamps[frame])
+            return self._agains.get(self._stamps[frame])
 
     def _evict(self) -> None:
         oldest_kept = self._stamps[-self._max_frames] if len(self._stamps) > self._max_frames else None
@@ -83,7 +90,7 @@ class FrameStore:
         self._stamps.clear()
         self._index_of.clear()
         self._jpegs.clear()
-        self._source_numbers.clear()
+        self._agains.clear()
         self._bytes = 0
 
     def reset(self) -> None:

@@ -7,7 +7,7 @@ all the rest of the viewer); one worker thread decodes and scales each frame, ke
 in the timeline's ``FrameStore`` and, at a bounded rate, hands the newest image to viser, which
 JPEG-encodes it again on that same thread. A frame its source reads again (a bag's input) is
 not kept: only the newest is scaled, when the panel's update comes due, and the timeline has
-the source read frame k again (``input_again``). Viser keeps only the newest value of an image for
+its source read frame k again (``FrameStore.again``). Viser keeps only the newest value of an image for
 each tab, so a slow browser skips frames instead of queueing them, and nothing here can hold
 up a publisher. While the timeline shows an earlier frame (``show_frame``) the panels hold it.
 
@@ -23,7 +23,6 @@ import textwrap
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -31,6 +30,7 @@ import viser
 
 from ..bus import topics
 from ..bus.images import decode_image, fit_width, image_header
+from ..runtime.controls import FrameAgain
 from ._frames import FrameStore, PanelName
 
 log = logging.getLogger(__name__)
@@ -128,13 +128,9 @@ class ImagePanels:
         handles: dict[PanelName, viser.GuiImageHandle],
         store: FrameStore,
         max_rate_hz: float = MAX_RATE_HZ,
-        input_again: Callable[[int], np.ndarray | None] | None = None,
     ) -> None:
-        """``input_again(k)``: input frame k read from its source again (BGR), for the frames
-        ``offer_frame`` was told not to keep; None when it cannot be had."""
         self._panels = {name: _Panel(handle) for name, handle in handles.items()}
         self._store = store
-        self._input_again = input_again
         self._held: int | None = None  # the frame the timeline shows, None: live
         self._period = 1.0 / max_rate_hz
         self._cond = threading.Condition()
@@ -168,14 +164,20 @@ class ImagePanels:
             except Exception as err:
                 self._refuse(panel, type(err).__name__, f"cannot show this image: {err}")
                 return None
+        if name == "input":
+            self._store.add_frame(stamp_ns)
         self._queue(panel, pending)
         return stamp_ns
 
-    def offer_frame(self, name: PanelName, stamp_ns: int, bgr: np.ndarray, *, keep: bool = True) -> None:
-        """Queue a frame this process has as an array (not to be changed after). Not to
-        ``keep`` (its source reads it again): no JPEG for the store, and nothing done with it
-        unless it is the newest when the panel's next update comes due."""
-        if keep:
+    def offer_frame(
+        self, name: PanelName, stamp_ns: int, bgr: np.ndarray, again: FrameAgain | None = None
+    ) -> None:
+        """Queue a frame this process has as an array (not to be changed after). With ``again``
+        (its source reads it again) no JPEG is kept, and nothing is done with it unless it is
+        the newest when the panel's next update comes due."""
+        if name == "input":
+            self._store.add_frame(stamp_ns, again)
+        if again is None:
             self._queue(self._panels[name], (stamp_ns, bgr, (bgr.shape[1], bgr.shape[0])))
             return
         panel = self._panels[name]
@@ -232,9 +234,11 @@ class ImagePanels:
         if jpeg is not None:
             decoded: np.ndarray | None = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
             return decoded
-        if name == "input" and self._input_again is not None:
-            return self._input_again(frame)
-        return None
+        again = self._store.again(frame) if name == "input" else None
+        frame_again = again() if again is not None else None
+        if frame_again is None or frame_again.stamp_ns != self._store.stamp(frame):
+            return None
+        return frame_again.image
 
     def dropped(self, name: PanelName) -> int:
         """Messages the worker could not keep up with (their frames are not in the store)."""

@@ -34,7 +34,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from ..bus import topics
 from ..bus.messages import FiniteMessages
-from ..runtime.controls import RuntimeControls, SourceStatus, StudentStatus
+from ..runtime.controls import FrameAgain, RuntimeControls, SourceStatus, StudentStatus
 from ..trajectory.metrics import Alignment, umeyama_alignment
 from ..types import Frame, StampedPose
 from . import _hints as hints
@@ -190,9 +190,7 @@ class Viewer:
             input_image = gui.add_image(waiting_input, label="Input", format="jpeg", jpeg_quality=quality)
             waiting_debug = placeholder(NO_DEBUG_IMAGE)
             debug_image = gui.add_image(waiting_debug, label="Debug", format="jpeg", jpeg_quality=quality)
-        self._images = ImagePanels(
-            {"input": input_image, "debug": debug_image}, self._frames, input_again=self._input_again
-        )
+        self._images = ImagePanels({"input": input_image, "debug": debug_image}, self._frames)
         self._status = StatusPanel(gui)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Timeline", viser.Icon.TIMELINE):
@@ -247,20 +245,10 @@ class Viewer:
 
     # --- what the runtime in this process hands over (``RuntimeListener``): taking its own
     # 1.4 MB frames back from the bus cost its process more than the rest of the viewer
-    def on_frame(self, frame: Frame, source_keeps_it: bool) -> None:
-        if source_keeps_it:  # read again for the timeline: no JPEG of it here
-            self._frames.add_frame(frame.stamp_ns, frame.number)
-        self._images.offer_frame("input", frame.stamp_ns, frame.image, keep=not source_keeps_it)
+    def on_frame(self, frame: Frame, again: FrameAgain | None) -> None:
+        self._images.offer_frame("input", frame.stamp_ns, frame.image, again)
         self._store.add_frame(frame.stamp_ns)
         self._count_frame()
-
-    def _input_again(self, frame: int) -> np.ndarray | None:
-        """Input frame ``frame`` read from the source again, if the source still has that one."""
-        number, stamp_ns = self._frames.source_number(frame), self._frames.stamp(frame)
-        if number is None:
-            return None
-        again = self._controls.input_frame(number)
-        return again.image if again is not None and again.stamp_ns == stamp_ns else None
 
     def _count_frame(self) -> None:
         now = time.monotonic()
