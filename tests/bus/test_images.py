@@ -7,7 +7,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
 
-from visual_odom.bus.images import TYPESTORE, decode_image, encode_image, image_to_bgr
+from visual_odom.bus.images import TYPESTORE, decode_image, encode_image, header, image_to_bgr
 from visual_odom.errors import ImageEncodingError
 
 RNG = np.random.default_rng(0)
@@ -92,12 +92,9 @@ def test_encoded_images_are_byte_for_byte_rosbags_own(frame_id: str, shape: tupl
     against rosbags' serializer of the full message, for frame ids of every CDR padding.
     (Not against rclpy's: Fast CDR leaves padding bytes as it found them.)"""
     pixels = np.arange(np.prod(shape), dtype=np.uint8).reshape(shape)
-    header = TYPESTORE.types["std_msgs/msg/Header"](
-        stamp=TYPESTORE.types["builtin_interfaces/msg/Time"](sec=7, nanosec=123), frame_id=frame_id
-    )
     channels = 3 if len(shape) == 3 else 1
     msg = TYPESTORE.types["sensor_msgs/msg/Image"](
-        header=header,
+        header=header(7_000_000_123, frame_id),
         height=shape[0],
         width=shape[1],
         encoding="bgr8" if channels == 3 else "mono8",

@@ -15,6 +15,7 @@ from visual_odom.bus import topics
 from visual_odom.errors import BagError, VideoError
 from visual_odom.runtime.playback import Playback
 from visual_odom.sources import SourceItem, open_source
+from visual_odom.types import Frame
 
 
 def test_video_frames_at_native_size_and_file_rate(video_file: Path) -> None:
@@ -66,14 +67,14 @@ def test_a_bag_reads_a_frame_of_a_pass_again_and_a_video_does_not(kitti_bag: Pat
     items = source.items()
     frames = [item.frame for item in itertools.islice(items, 12) if item.frame is not None]
     assert source.frame_again(len(frames)) is None  # no pass has reached it yet
-    reads: list[object] = []
+    reads: list[Frame | None] = []
     wanted = (0, len(frames) - 1)
     reader = threading.Thread(target=lambda: reads.extend(source.frame_again(k) for k in wanted))
     reader.start()
     reader.join()
     for again, frame in zip(reads, (frames[0], frames[-1]), strict=True):
-        assert again is not None and again.number == frame.number and again.stamp_ns == frame.stamp_ns  # type: ignore[attr-defined]
-        np.testing.assert_array_equal(again.image, frame.image)  # type: ignore[attr-defined]
+        assert again is not None and again.number == frame.number and again.stamp_ns == frame.stamp_ns
+        np.testing.assert_array_equal(again.image, frame.image)
     rest = [item.frame for item in items if item.frame is not None]  # the pass went on unharmed
     assert rest and rest[0].number == frames[-1].number + 1
     video = open_source(video=video_file)

@@ -137,9 +137,9 @@ class Runtime:
         self._console_listeners: list[Callable[[str], None]] = []
         self._listeners: list[RuntimeListener] = []
         self._prepared: tuple[Frame, bytes] | None = None
+        """The next frame and its message, encoded while the student worked on the last one."""
         self._walked_source: FrameSource | None = None
         """The source of the pass being walked (set on the playback thread at each pass start)."""
-        """The next frame and its message, encoded while the student worked on the last one."""
         self._sources: dict[str, FrameSource] = {}
         self._passthrough: dict[str, Publisher] = {}
         self._estimate_arrived = threading.Condition()

@@ -7,9 +7,9 @@ all the rest of the viewer); one worker thread decodes and scales each frame, ke
 in the timeline's ``FrameStore`` and, at a bounded rate, hands the newest image to viser, which
 JPEG-encodes it again on that same thread. A frame its source reads again (a bag's input) is
 not kept: only the newest is scaled, when the panel's update comes due, and the timeline has
-its source read frame k again (``FrameStore.again``). Viser keeps only the newest value of an image for
-each tab, so a slow browser skips frames instead of queueing them, and nothing here can hold
-up a publisher. While the timeline shows an earlier frame (``show_frame``) the panels hold it.
+its source read frame k again (``FrameStore.again``). Viser keeps only the newest value of an
+image for each tab, so a slow browser skips frames instead of queueing them, and nothing here
+can hold up a publisher. While the timeline shows an earlier frame (``show_frame``) the panels hold it.
 
 What a callback keeps is bounded: an image over ``MAX_PIXELS`` is dropped (logged once per
 panel), one over ``KEEP_RAW_PIXELS`` is scaled down on arrival, so a student showing 8000×8000
