@@ -9,9 +9,9 @@ from typing import Literal
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+from visual_odom.bagtools._typestore import TYPESTORE
 from visual_odom.bagtools.reader import bag_qos
 from visual_odom.bus import topics
-from visual_odom.bus.images import TYPESTORE
 
 POSE_TOPIC = topics.GT_POSE.name
 POSE_TYPE = topics.GT_POSE.type_name

@@ -7,7 +7,7 @@ import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import CameraInfo
 
-from visual_odom.bus.images import TYPESTORE
+from visual_odom.bagtools._typestore import TYPESTORE
 from visual_odom.calibration import (
     KITTI_EXERCISE_INTRINSICS,
     estimate_intrinsics,

@@ -7,6 +7,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2, PointField
 
+from visual_odom.bagtools._typestore import TYPESTORE, header
 from visual_odom.bus.points import as_points, cloud_message, cloud_points, decode_cloud, encode_cloud
 
 
@@ -40,6 +41,40 @@ def test_the_raw_cdr_of_the_hal_is_the_message_rclpy_reads() -> None:
     np.testing.assert_array_equal(back, xyz)
     assert back_rgb is not None and back_rgb.tolist() == rgb.tolist()
     np.testing.assert_array_equal(decode_cloud(serialize_message(cloud_message(xyz)))[0], xyz)
+
+
+@pytest.mark.parametrize("frame_id", ["", "w", "wo", "wor", "world"])
+@pytest.mark.parametrize("with_colors", [False, True])
+def test_the_raw_cdr_is_byte_for_byte_rosbags_own(frame_id: str, with_colors: bool) -> None:
+    """Against rosbags' serializer of the same message, for frame ids of every CDR padding."""
+    xyz = np.array([[1.0, 2.0, 3.0], [-4.0, 5.5, 60.0]], np.float32)
+    rgb = np.array([[255, 0, 10], [1, 2, 3]], np.uint8) if with_colors else None
+    names = ["x", "y", "z", "rgb"] if with_colors else ["x", "y", "z"]
+    rows = np.array(cloud_message(xyz, rgb).data, np.uint8)
+    field_type = TYPESTORE.types["sensor_msgs/msg/PointField"]
+    msg = TYPESTORE.types["sensor_msgs/msg/PointCloud2"](
+        header=header(1_700_000_000_123_456_789, frame_id),
+        height=1,
+        width=2,
+        fields=[field_type(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate(names)],
+        is_bigendian=False,
+        point_step=4 * len(names),
+        row_step=8 * len(names),
+        data=rows,
+        is_dense=True,
+    )
+    raw = encode_cloud(xyz, rgb, 1_700_000_000_123_456_789, frame_id)
+    assert raw == bytes(TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/PointCloud2"))
+    back, back_rgb = decode_cloud(raw)
+    np.testing.assert_array_equal(back, xyz)
+    assert (back_rgb is None) if rgb is None else back_rgb.tolist() == rgb.tolist()
+
+
+def test_bytes_that_are_not_a_cloud_are_a_clear_error() -> None:
+    raw = encode_cloud(np.zeros((4, 3), np.float32), None, 1, "world")
+    for cut in (raw[:3], raw[:20], raw[:-10]):
+        with pytest.raises(ValueError, match="not a CDR PointCloud2"):
+            decode_cloud(cut)
 
 
 def test_a_cloud_with_padding_and_other_fields_is_read_by_field_offsets() -> None:

@@ -7,7 +7,8 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
 
-from visual_odom.bus.images import TYPESTORE, decode_image, encode_image, header, image_to_bgr
+from visual_odom.bagtools._typestore import TYPESTORE, header
+from visual_odom.bus.images import decode_image, encode_image, image_to_bgr, read_image
 from visual_odom.errors import ImageEncodingError
 
 RNG = np.random.default_rng(0)
@@ -30,7 +31,7 @@ def _raw_image(pixels: np.ndarray, encoding: str, padding: int = 0, big_endian: 
 
 
 def _decode(raw: bytes) -> np.ndarray:
-    return image_to_bgr(TYPESTORE.deserialize_cdr(raw, "sensor_msgs/msg/Image"))
+    return image_to_bgr(read_image(raw))
 
 
 @pytest.mark.parametrize("padding", [0, 3])
@@ -106,3 +107,40 @@ def test_encoded_images_are_byte_for_byte_rosbags_own(frame_id: str, shape: tupl
     assert encode_image(pixels, 7_000_000_123, frame_id) == expected
     wider = np.repeat(pixels, 2, axis=1)[:, ::2]  # the same pixels, not contiguous
     assert not wider.flags.c_contiguous and encode_image(wider, 7_000_000_123, frame_id) == expected
+
+
+def test_the_fields_of_either_byte_order_are_read_and_the_pixels_are_not_copied() -> None:
+    """What a big-endian host's publisher would send (rosbags serializes it), read as the
+    little-endian one rclpy sends; a frame only looked at stays a view of the message."""
+    msg = TYPESTORE.types["sensor_msgs/msg/Image"](
+        header=header(7_000_000_123, "camera_0"),
+        height=5,
+        width=7,
+        encoding="bgr8",
+        is_bigendian=0,
+        step=21,
+        data=BGR.reshape(-1),
+    )
+    for little_endian in (True, False):
+        raw = bytes(TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/Image", little_endian=little_endian))
+        fields = read_image(raw)
+        assert fields[:7] == (7_000_000_123, "camera_0", 5, 7, "bgr8", 0, 21)
+        stamp_ns, image = decode_image(raw, writable=False)
+        np.testing.assert_array_equal(image, BGR)
+        assert stamp_ns == 7_000_000_123 and np.shares_memory(image, np.frombuffer(raw, np.uint8))
+    assert decode_image(raw)[1].flags.writeable  # the caller's own copy
+
+
+@pytest.mark.parametrize(
+    ("raw", "says"),
+    [
+        (b"", "encapsulation missing"),
+        (b"\x00\x07\x00\x00" + bytes(40), "encapsulation 00070000"),
+        (encode_image(GRAY, 1, "cam")[:30], "ends after 30 bytes"),
+        (encode_image(GRAY, 1, "cam")[:-5], "ends after"),
+    ],
+    ids=["empty", "xcdr2", "cut-in-the-fields", "cut-in-the-pixels"],
+)
+def test_bytes_that_are_not_an_image_message_are_a_clear_error(raw: bytes, says: str) -> None:
+    with pytest.raises(ImageEncodingError, match=f"not a sensor_msgs/Image message .*{says}"):
+        decode_image(raw)

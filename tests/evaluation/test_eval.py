@@ -105,8 +105,8 @@ def _without_pose(bag: Path, out: Path, frame: int) -> Path:
     from rosbags.highlevel import AnyReader
     from rosbags.rosbag2 import Writer
 
+    from visual_odom.bagtools._typestore import TYPESTORE
     from visual_odom.bus import topics
-    from visual_odom.bus.images import TYPESTORE
 
     with AnyReader([bag], default_typestore=TYPESTORE) as reader, Writer(out, version=9) as writer:
         connections = {

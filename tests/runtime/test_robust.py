@@ -299,8 +299,8 @@ def _bag_with_images(path: Path, encoding: str | None) -> Path:
     import numpy as np
     from rosbags.rosbag2 import Writer
 
+    from visual_odom.bagtools._typestore import TYPESTORE
     from visual_odom.bus import topics
-    from visual_odom.bus.images import TYPESTORE
 
     types = TYPESTORE.types
     with Writer(path, version=9) as writer:

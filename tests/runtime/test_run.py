@@ -213,8 +213,8 @@ def test_bad_input_is_one_line_and_exit_1(make_args, message: str, kitti_bag: Pa
 def _bag_with_wrong_image_type(path: Path) -> Path:
     from rosbags.rosbag2 import Writer
 
+    from visual_odom.bagtools._typestore import TYPESTORE
     from visual_odom.bus import topics
-    from visual_odom.bus.images import TYPESTORE
 
     with Writer(path, version=9) as writer:
         connection = writer.add_connection(

@@ -557,7 +557,7 @@ def test_switching_source_resetting_and_aligning_from_the_page(  # type: ignore[
 
 
 def test_a_bad_image_shows_why_on_its_panel(bus: Bus, under_test: ViewerUnderTest) -> None:
-    from visual_odom.bus.images import TYPESTORE
+    from visual_odom.bagtools._typestore import TYPESTORE
 
     types = TYPESTORE.types
     msg = types["sensor_msgs/msg/Image"](

@@ -21,8 +21,9 @@ from geometry_msgs.msg import PointStamped
 from playwright.sync_api import expect
 
 from conftest import wait_until
+from visual_odom.bagtools._typestore import TYPESTORE
 from visual_odom.bus import topics
-from visual_odom.bus.images import TYPESTORE, encode_image
+from visual_odom.bus.images import encode_image
 from visual_odom.types import ns_to_stamp
 
 MB = 2**20

@@ -48,11 +48,12 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from ruamel.yaml import YAML
 
 from ..bus import topics
-from ..bus.images import TYPESTORE, encode_image, header
+from ..bus.images import encode_image
 from ..calibration import read_kitti_projection
 from ..errors import BagError, CalibrationError, KittiError, TrajectoryFileError
 from ..geometry import quat_xyzw_from_rotation
 from ..trajectory.files import read_kitti
+from ._typestore import TYPESTORE, header
 from .reader import bag_qos
 
 HUMBLE_METADATA_VERSION = 5

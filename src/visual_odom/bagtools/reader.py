@@ -29,9 +29,9 @@ from rosbags.rosbag2 import ReaderError
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
-from ..bus.images import TYPESTORE
 from ..bus.topics import RELIABLE_10
 from ..errors import BagError
+from ._typestore import TYPESTORE
 
 STORAGE_SUFFIXES = (".db3", ".mcap")
 

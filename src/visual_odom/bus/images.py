@@ -1,29 +1,36 @@
 """Image messages as raw CDR bytes <-> numpy arrays.
 
 Frames are 1.4 MB: rclpy's message classes copy ``data`` element by element, so every image
-crosses the bus serialized (rclpy's raw publish/subscribe) and is (de)serialized here with
-rosbags' CDR code, which maps ``data`` straight onto a numpy array.
+crosses the bus serialized (rclpy's raw publish/subscribe) and is (de)serialized here in plain
+CDR (``_cdr``): a received frame's pixels are a view of the message's bytes until a caller
+asks for its own copy.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
-from rosbags.typesys import Stores, get_typestore
 
 from ..errors import ImageEncodingError
-from ..types import ns_to_stamp, stamp_to_ns
+from ._cdr import CdrReader, CdrWriter
 
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-"""rosbags' message definitions; Humble's sensor/geometry messages are identical."""
-
-_Image = TYPESTORE.types["sensor_msgs/msg/Image"]
-_Header = TYPESTORE.types["std_msgs/msg/Header"]
-_Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
 IMAGE_TYPE = "sensor_msgs/msg/Image"
-_NO_PIXELS = np.zeros(0, np.uint8)
+
+
+class ImageMessage(NamedTuple):
+    """A ``sensor_msgs/Image`` read from raw CDR; ``data`` is a read-only view of its bytes."""
+
+    stamp_ns: int
+    frame_id: str
+    height: int
+    width: int
+    encoding: str
+    is_bigendian: int
+    step: int
+    data: np.ndarray
+
 
 # encoding -> (channels, dtype, conversion to BGR or None)
 _ENCODINGS: dict[str, tuple[int, type, int | None]] = {
@@ -41,7 +48,8 @@ SUPPORTED_ENCODINGS = tuple(_ENCODINGS)
 
 
 def image_to_bgr(msg: Any, *, writable: bool = True) -> np.ndarray:
-    """Decode a rosbags ``sensor_msgs/msg/Image`` into a new H×W×3 uint8 BGR array.
+    """Decode a ``sensor_msgs/msg/Image`` (an ``ImageMessage``, or a bag's message object)
+    into a new H×W×3 uint8 BGR array.
 
     Accepts any row ``step`` (padding is dropped) and either byte order for 16-bit images,
     which are scaled to 8 bit for display and tracking. ``writable=False``: a bgr8 image may come
@@ -77,17 +85,29 @@ def image_to_bgr(msg: Any, *, writable: bool = True) -> np.ndarray:
     return cv2.cvtColor(pixels, conversion)
 
 
+def read_image(raw: bytes) -> ImageMessage:
+    """The fields of a raw CDR ``sensor_msgs/msg/Image``, its pixels not copied; an
+    ImageEncodingError when the bytes are not one."""
+    try:
+        reader = CdrReader(raw)
+        stamp_ns, frame_id = reader.header()
+        height, width, encoding = reader.uint32(), reader.uint32(), reader.string()
+        is_bigendian, step = reader.uint8(), reader.uint32()
+        return ImageMessage(stamp_ns, frame_id, height, width, encoding, is_bigendian, step, reader.octets())
+    except ValueError as err:
+        raise ImageEncodingError(f"not a sensor_msgs/Image message ({err}); publish one") from err
+
+
 def image_header(raw: bytes) -> tuple[int, int, int]:
-    """(stamp in ns, width, height) of a raw CDR ``sensor_msgs/msg/Image``, without decoding
-    its pixels (rosbags maps ``data`` onto the buffer: no copy)."""
-    msg: Any = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)
-    return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), int(msg.width), int(msg.height)
+    """(stamp in ns, width, height) of a raw CDR ``sensor_msgs/msg/Image``."""
+    msg = read_image(raw)
+    return msg.stamp_ns, msg.width, msg.height
 
 
 def decode_image(raw: bytes, *, writable: bool = True) -> tuple[int, np.ndarray]:
     """Raw CDR ``sensor_msgs/msg/Image`` -> (stamp in ns, BGR array); see ``image_to_bgr``."""
-    msg: Any = TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE)
-    return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), image_to_bgr(msg, writable=writable)
+    msg = read_image(raw)
+    return msg.stamp_ns, image_to_bgr(msg, writable=writable)
 
 
 def fit_width(image: np.ndarray, width: int) -> np.ndarray:
@@ -101,32 +121,18 @@ def fit_width(image: np.ndarray, width: int) -> np.ndarray:
     return cv2.resize(image, size, interpolation=cv2.INTER_LINEAR)
 
 
-def header(stamp_ns: int, frame_id: str) -> Any:
-    """A rosbags ``std_msgs/msg/Header``, for the messages this project serializes itself."""
-    sec, nanosec = ns_to_stamp(stamp_ns)
-    return _Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
-
-
 def encode_image(image: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
-    """A uint8 mono (H×W) or BGR (H×W×3) array -> raw CDR ``sensor_msgs/msg/Image``.
-
-    rosbags serializes the fields before ``data`` (``data`` left empty: its CDR ends with the
-    sequence's 4-byte length, 0), and the pixels follow the true length in one copy: a frame
-    went through three copies of its 1.4 MB in ``serialize_cdr`` and ``bytes()`` (1 ms a frame)."""
+    """A uint8 mono (H×W) or BGR (H×W×3) array -> raw CDR ``sensor_msgs/msg/Image``: the fields,
+    then the pixels in one copy."""
     image = np.ascontiguousarray(image)
-    if image.ndim == 2:
-        encoding, channels = "mono8", 1
-    else:
-        encoding, channels = "bgr8", 3
+    channels = 1 if image.ndim == 2 else 3
     height, width = image.shape[:2]
-    msg = _Image(
-        header=header(stamp_ns, frame_id),
-        height=height,
-        width=width,
-        encoding=encoding,
-        is_bigendian=0,
-        step=width * channels,
-        data=_NO_PIXELS,
-    )
-    fields = TYPESTORE.serialize_cdr(msg, IMAGE_TYPE, little_endian=True)  # as the length below
-    return b"".join((fields[:-4], image.nbytes.to_bytes(4, "little"), image.reshape(-1).data))
+    fields = CdrWriter()
+    fields.header(stamp_ns, frame_id)
+    fields.uint32(height)
+    fields.uint32(width)
+    fields.string("mono8" if channels == 1 else "bgr8")
+    fields.uint8(0)  # is_bigendian
+    fields.uint32(width * channels)  # step
+    fields.uint32(image.nbytes)  # data's length, then data
+    return b"".join((fields.getvalue(), image.reshape(-1).data))

@@ -4,25 +4,41 @@ A cloud is N×3 positions (float32 on the wire, metres, in the frame of the head
 exercise camera 0's optical frame at frame 0) with optional N×3 RGB colours (uint8), packed
 into one float32 ``rgb`` field the way PCL and RViz read it (``0x00RRGGBB``).
 
-The HAL and the viewer use raw CDR (``encode_cloud``/``decode_cloud``, by rosbags): rclpy's
+The HAL and the viewer use raw CDR (``encode_cloud``/``decode_cloud``, by ``_cdr``): rclpy's
 message path took ~1.5 ms for 250 points, a tenth of a lockstep frame. ``cloud_message`` gives
 an rclpy message for a ROS 2-direct node.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import NamedTuple
 
 import numpy as np
-from rosbags.serde import SerdeError
 from sensor_msgs.msg import PointCloud2, PointField
 
-from .images import TYPESTORE, header
+from ._cdr import CdrReader, CdrWriter
 
 _XYZ = ("x", "y", "z")
-CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
-_Cloud = TYPESTORE.types[CLOUD_TYPE]
-_Field = TYPESTORE.types["sensor_msgs/msg/PointField"]
+
+
+class FieldMessage(NamedTuple):
+    """A ``sensor_msgs/PointField`` without its ``count`` (``cloud_points`` reads one value a field)."""
+
+    name: str
+    offset: int
+    datatype: int
+
+
+class CloudMessage(NamedTuple):
+    """The fields of a ``sensor_msgs/PointCloud2`` that ``cloud_points`` reads, from raw CDR
+    (``data``: a read-only view of the message's bytes)."""
+
+    height: int
+    width: int
+    fields: list[FieldMessage]
+    is_bigendian: int
+    point_step: int
+    data: np.ndarray
 
 
 def as_points(points: object, colors: object = None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -72,29 +88,44 @@ def cloud_message(points: np.ndarray, colors: np.ndarray | None = None) -> Point
 def encode_cloud(points: np.ndarray, colors: np.ndarray | None, stamp_ns: int, frame_id: str) -> bytes:
     """Raw CDR ``sensor_msgs/msg/PointCloud2`` of N×3 ``points`` and N×3 uint8 ``colors``."""
     names, rows = _layout(points, colors)
-    fields = [_Field(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(names)]
-    stamp: Any = header(stamp_ns, frame_id)  # a rosbags Header, typed as object there
-    msg = _Cloud(
-        header=stamp,
-        height=1,
-        width=len(rows),
-        fields=fields,
-        is_bigendian=False,
-        point_step=4 * len(names),
-        row_step=4 * len(names) * len(rows),
-        data=rows.reshape(-1).view(np.uint8),
-        is_dense=True,
-    )
-    return bytes(TYPESTORE.serialize_cdr(msg, CLOUD_TYPE))
+    cloud = CdrWriter()
+    cloud.header(stamp_ns, frame_id)
+    cloud.uint32(1)  # height
+    cloud.uint32(len(rows))  # width
+    cloud.uint32(len(names))
+    for i, name in enumerate(names):
+        cloud.string(name)
+        cloud.uint32(4 * i)  # offset
+        cloud.uint8(PointField.FLOAT32)
+        cloud.uint32(1)  # count
+    cloud.uint8(0)  # is_bigendian
+    cloud.uint32(4 * len(names))  # point_step
+    cloud.uint32(4 * len(names) * len(rows))  # row_step
+    cloud.octets(rows.reshape(-1).data.cast("B"))
+    cloud.uint8(1)  # is_dense
+    return cloud.getvalue()
+
+
+def read_cloud(raw: bytes) -> CloudMessage:
+    """The fields of a raw CDR PointCloud2 (its points not copied); ValueError when it is not one."""
+    try:
+        reader = CdrReader(raw)
+        reader.header()
+        height, width = reader.uint32(), reader.uint32()
+        fields = []
+        for _ in range(reader.uint32()):
+            fields.append(FieldMessage(reader.string(), reader.uint32(), reader.uint8()))
+            reader.uint32()  # count
+        is_bigendian, point_step = reader.uint8(), reader.uint32()
+        reader.uint32()  # row_step
+        return CloudMessage(height, width, fields, is_bigendian, point_step, reader.octets())
+    except ValueError as err:
+        raise ValueError(f"not a CDR PointCloud2 ({err})") from err
 
 
 def decode_cloud(raw: bytes) -> tuple[np.ndarray, np.ndarray | None]:
     """``cloud_points`` of a raw CDR PointCloud2; ValueError when it is not one."""
-    try:
-        msg = TYPESTORE.deserialize_cdr(raw, CLOUD_TYPE)
-    except (SerdeError, ValueError, IndexError) as err:
-        raise ValueError(f"not a CDR PointCloud2 ({err})") from err
-    return cloud_points(msg)
+    return cloud_points(read_cloud(raw))
 
 
 def cloud_points(msg: object) -> tuple[np.ndarray, np.ndarray | None]:

@@ -8,9 +8,9 @@ from typing import Literal, NamedTuple, Protocol
 
 from rclpy.qos import QoSProfile
 
-from ..bus.images import image_to_bgr
+from ..bus.images import image_to_bgr, read_image
 from ..errors import ImageEncodingError
-from ..types import CameraIntrinsics, Frame, StampedPose, stamp_to_ns
+from ..types import CameraIntrinsics, Frame, StampedPose
 
 log = logging.getLogger(__name__)
 
@@ -72,14 +72,14 @@ class ImageFrames:
         self._topic_name = topic_name
         self._reported = False
 
-    def frame(self, msg: object, index: int) -> Frame | None:
-        """Frame ``index`` of a rosbags ``sensor_msgs/msg/Image``; None when it cannot be decoded."""
+    def frame(self, raw: bytes, index: int) -> Frame | None:
+        """Frame ``index`` of a raw CDR ``sensor_msgs/msg/Image``; None when it cannot be decoded."""
         try:
+            msg = read_image(raw)
             image = image_to_bgr(msg)
         except ImageEncodingError as err:
             if not self._reported:
                 log.error("%s: skipping frames: %s", self._topic_name, err)
                 self._reported = True
             return None
-        stamp = msg.header.stamp  # type: ignore[attr-defined]
-        return Frame(index, stamp_to_ns(stamp.sec, stamp.nanosec), image)
+        return Frame(index, msg.stamp_ns, image)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..bagtools import BagReader
 from ..bus import topics
-from ..bus.images import image_to_bgr
+from ..bus.images import image_to_bgr, read_image
 from ..bus.messages import pose_to_stamped
 from ..calibration import intrinsics_from_camera_info
 from ..errors import BagError, ImageEncodingError
@@ -57,7 +57,7 @@ class BagSource:
                     f"{self.reader.path} holds no message on {name}; record some frames or pick another bag"
                 )
             try:
-                image_to_bgr(self.reader.deserialize(first[2], self.image_topic.msgtype))
+                image_to_bgr(read_image(first[2]))
             except ImageEncodingError as err:
                 raise BagError(f"{self.reader.path}: the frames on {name} cannot be decoded: {err}") from err
         except BagError:
@@ -106,7 +106,7 @@ class BagSource:
             if topic.name == topics.KITTI_IMAGE.name:
                 if index == self.max_frames:
                     return
-                frame = images.frame(self.reader.deserialize(raw, topic.msgtype), index)
+                frame = images.frame(raw, index)
                 if frame is None:
                     yield item
                     continue
@@ -144,11 +144,10 @@ class BagSource:
                     messages.close()
                 if found is None:
                     return None
-                msg = reader.deserialize(found[2], self.image_topic.msgtype)
             except (BagError, OSError) as err:
                 log.warning("%s: frame %d cannot be read again: %s", self.name, number, err)
                 return None
-        return ImageFrames(name).frame(msg, number)
+        return ImageFrames(name).frame(found[2], number)
 
     def close(self) -> None:
         self.reader.close()

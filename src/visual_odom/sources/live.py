@@ -8,7 +8,6 @@ from collections.abc import Iterator
 from rclpy.node import Node
 
 from ..bus import topics
-from ..bus.images import IMAGE_TYPE, TYPESTORE
 from ..bus.messages import pose_to_stamped
 from ..calibration import intrinsics_from_camera_info
 from ..types import CameraIntrinsics, Frame
@@ -47,7 +46,7 @@ class LiveSource:
             self._queue.put_nowait(item)
 
     def _on_image(self, raw: bytes) -> None:
-        frame = self._images.frame(TYPESTORE.deserialize_cdr(raw, IMAGE_TYPE), self._index)
+        frame = self._images.frame(raw, self._index)
         if frame is not None:
             self._put(SourceItem(None, frame=frame))
             self._index += 1

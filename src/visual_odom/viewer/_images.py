@@ -30,6 +30,7 @@ import viser
 
 from ..bus import topics
 from ..bus.images import decode_image, fit_width, image_header
+from ..errors import ImageEncodingError
 from ..runtime.controls import FrameAgain
 from ._frames import FrameStore, PanelName
 
@@ -146,7 +147,7 @@ class ImagePanels:
         panel = self._panels[name]
         try:
             stamp_ns, width, height = image_header(raw)
-        except Exception as err:  # not even a header: shown as the panel's error
+        except ImageEncodingError as err:  # not even a header: shown as the panel's error
             self._refuse(panel, "header", f"cannot read this image message: {err}")
             return None
         pending: bytes | tuple[int, np.ndarray, tuple[int, int]] = raw
