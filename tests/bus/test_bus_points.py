@@ -75,6 +75,10 @@ def test_bytes_that_are_not_a_cloud_are_a_clear_error() -> None:
     for cut in (raw[:3], raw[:20], raw[:-10]):
         with pytest.raises(ValueError, match="not a CDR PointCloud2"):
             decode_cloud(cut)
+    claims = bytearray(raw)  # header (stamp 8, "world" 4 + 6 + 2 of padding), height, width: 32
+    claims[4 + 28 : 4 + 32] = (2**32 - 1).to_bytes(4, "little")  # the number of fields
+    with pytest.raises(ValueError, match="4294967295 fields cannot fit"):
+        decode_cloud(bytes(claims))
 
 
 def test_a_cloud_with_padding_and_other_fields_is_read_by_field_offsets() -> None:

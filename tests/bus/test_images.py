@@ -8,7 +8,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
 
 from visual_odom.bagtools._typestore import TYPESTORE, header
-from visual_odom.bus.images import decode_image, encode_image, image_to_bgr, read_image
+from visual_odom.bus.images import decode_image, encode_image, read_image
 from visual_odom.errors import ImageEncodingError
 
 RNG = np.random.default_rng(0)
@@ -31,7 +31,7 @@ def _raw_image(pixels: np.ndarray, encoding: str, padding: int = 0, big_endian: 
 
 
 def _decode(raw: bytes) -> np.ndarray:
-    return image_to_bgr(read_image(raw))
+    return decode_image(raw)[1]
 
 
 @pytest.mark.parametrize("padding", [0, 3])

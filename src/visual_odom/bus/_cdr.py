@@ -107,6 +107,6 @@ class CdrReader:
         return stamp_to_ns(sec, self.uint32()), self.string()
 
     def octets(self) -> np.ndarray:
-        """A ``uint8[]``, as a read-only view of the message's bytes."""
+        """A ``uint8[]``, as a view of the message's bytes (read-only, as ``bytes`` are)."""
         size = self.uint32()
         return np.frombuffer(self._raw, np.uint8, count=size, offset=self._take(size))

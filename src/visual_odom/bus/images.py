@@ -8,7 +8,7 @@ asks for its own copy.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -16,11 +16,9 @@ import numpy as np
 from ..errors import ImageEncodingError
 from ._cdr import CdrReader, CdrWriter
 
-IMAGE_TYPE = "sensor_msgs/msg/Image"
-
 
 class ImageMessage(NamedTuple):
-    """A ``sensor_msgs/Image`` read from raw CDR; ``data`` is a read-only view of its bytes."""
+    """A ``sensor_msgs/Image`` read from raw CDR; ``data`` is a view of its (immutable) bytes."""
 
     stamp_ns: int
     frame_id: str
@@ -47,9 +45,8 @@ _ENCODINGS: dict[str, tuple[int, type, int | None]] = {
 SUPPORTED_ENCODINGS = tuple(_ENCODINGS)
 
 
-def image_to_bgr(msg: Any, *, writable: bool = True) -> np.ndarray:
-    """Decode a ``sensor_msgs/msg/Image`` (an ``ImageMessage``, or a bag's message object)
-    into a new H×W×3 uint8 BGR array.
+def _to_bgr(msg: ImageMessage, *, writable: bool) -> np.ndarray:
+    """A new H×W×3 uint8 BGR array of the image's pixels.
 
     Accepts any row ``step`` (padding is dropped) and either byte order for 16-bit images,
     which are scaled to 8 bit for display and tracking. ``writable=False``: a bgr8 image may come
@@ -105,9 +102,9 @@ def image_header(raw: bytes) -> tuple[int, int, int]:
 
 
 def decode_image(raw: bytes, *, writable: bool = True) -> tuple[int, np.ndarray]:
-    """Raw CDR ``sensor_msgs/msg/Image`` -> (stamp in ns, BGR array); see ``image_to_bgr``."""
+    """Raw CDR ``sensor_msgs/msg/Image`` -> (stamp in ns, BGR array); see ``_to_bgr``."""
     msg = read_image(raw)
-    return msg.stamp_ns, image_to_bgr(msg, writable=writable)
+    return msg.stamp_ns, _to_bgr(msg, writable=writable)
 
 
 def fit_width(image: np.ndarray, width: int) -> np.ndarray:

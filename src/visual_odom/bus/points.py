@@ -19,6 +19,9 @@ from sensor_msgs.msg import PointCloud2, PointField
 from ._cdr import CdrReader, CdrWriter
 
 _XYZ = ("x", "y", "z")
+_FIELD_BYTES_MIN = 13
+"""At least the CDR of a PointField: its name's length and NUL (5 bytes), offset (4), datatype
+(1), count (4), less the padding; a count of fields that cannot fit is refused before the loop."""
 
 
 class FieldMessage(NamedTuple):
@@ -31,7 +34,7 @@ class FieldMessage(NamedTuple):
 
 class CloudMessage(NamedTuple):
     """The fields of a ``sensor_msgs/PointCloud2`` that ``cloud_points`` reads, from raw CDR
-    (``data``: a read-only view of the message's bytes)."""
+    (``data``: a view of the message's immutable bytes)."""
 
     height: int
     width: int
@@ -113,7 +116,10 @@ def read_cloud(raw: bytes) -> CloudMessage:
         reader.header()
         height, width = reader.uint32(), reader.uint32()
         fields = []
-        for _ in range(reader.uint32()):
+        count = reader.uint32()
+        if count * _FIELD_BYTES_MIN > len(raw):
+            raise ValueError(f"{count} fields cannot fit in its {len(raw)} bytes")
+        for _ in range(count):
             fields.append(FieldMessage(reader.string(), reader.uint32(), reader.uint8()))
             reader.uint32()  # count
         is_bigendian, point_step = reader.uint8(), reader.uint32()
@@ -138,7 +144,7 @@ def cloud_points(msg: object) -> tuple[np.ndarray, np.ndarray | None]:
         raise ValueError("big-endian PointCloud2 is not supported")
     count = int(msg.width) * int(msg.height)  # type: ignore[attr-defined]
     step = int(msg.point_step)  # type: ignore[attr-defined]
-    raw = np.frombuffer(bytes(msg.data), np.uint8)  # type: ignore[attr-defined]
+    raw = np.asarray(msg.data, np.uint8).reshape(-1)  # type: ignore[attr-defined]
     if count == 0:
         return np.empty((0, 3), np.float32), None
     if step <= 0 or len(raw) < count * step:

@@ -8,7 +8,7 @@ from typing import Literal, NamedTuple, Protocol
 
 from rclpy.qos import QoSProfile
 
-from ..bus.images import image_to_bgr, read_image
+from ..bus.images import decode_image
 from ..errors import ImageEncodingError
 from ..types import CameraIntrinsics, Frame, StampedPose
 
@@ -75,11 +75,10 @@ class ImageFrames:
     def frame(self, raw: bytes, index: int) -> Frame | None:
         """Frame ``index`` of a raw CDR ``sensor_msgs/msg/Image``; None when it cannot be decoded."""
         try:
-            msg = read_image(raw)
-            image = image_to_bgr(msg)
+            stamp_ns, image = decode_image(raw)
         except ImageEncodingError as err:
             if not self._reported:
                 log.error("%s: skipping frames: %s", self._topic_name, err)
                 self._reported = True
             return None
-        return Frame(index, msg.stamp_ns, image)
+        return Frame(index, stamp_ns, image)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..bagtools import BagReader
 from ..bus import topics
-from ..bus.images import image_to_bgr, read_image
+from ..bus.images import decode_image
 from ..bus.messages import pose_to_stamped
 from ..calibration import intrinsics_from_camera_info
 from ..errors import BagError, ImageEncodingError
@@ -57,7 +57,7 @@ class BagSource:
                     f"{self.reader.path} holds no message on {name}; record some frames or pick another bag"
                 )
             try:
-                image_to_bgr(read_image(first[2]))
+                decode_image(first[2])
             except ImageEncodingError as err:
                 raise BagError(f"{self.reader.path}: the frames on {name} cannot be decoded: {err}") from err
         except BagError:
@@ -144,10 +144,11 @@ class BagSource:
                     messages.close()
                 if found is None:
                     return None
-            except (BagError, OSError) as err:
+                stamp_ns, image = decode_image(found[2])
+            except (BagError, OSError, ImageEncodingError) as err:
                 log.warning("%s: frame %d cannot be read again: %s", self.name, number, err)
                 return None
-        return ImageFrames(name).frame(found[2], number)
+        return Frame(number, stamp_ns, image)
 
     def close(self) -> None:
         self.reader.close()
