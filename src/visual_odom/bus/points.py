@@ -19,9 +19,10 @@ from sensor_msgs.msg import PointCloud2, PointField
 from ._cdr import CdrReader, CdrWriter
 
 _XYZ = ("x", "y", "z")
-_FIELD_BYTES_MIN = 13
-"""At least the CDR of a PointField: its name's length and NUL (5 bytes), offset (4), datatype
-(1), count (4), less the padding; a count of fields that cannot fit is refused before the loop."""
+_FIELD_BYTES_MIN = 14
+"""The CDR of a PointField takes at least its name's length and NUL (5 bytes), offset (4),
+datatype (1) and count (4), padding aside: a count of fields that cannot fit is refused before
+the loop."""
 
 
 class FieldMessage(NamedTuple):
