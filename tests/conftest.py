@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import queue
 import re
@@ -295,3 +296,50 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
         )
     assert install.returncode == 0, install.stderr
     return env_dir / "bin"
+
+
+class SharedMemoryWatch:
+    """The Fast DDS segments that processes naming ``text`` map, sampled while they run; after
+    they end, ``left_behind`` names those still there with nobody holding their lock. (Other
+    sessions on this machine make and leave segments too: only ours are looked at.)"""
+
+    def __init__(self, text: str) -> None:
+        self.text, self.seen = text, set[str]()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+
+    def __enter__(self) -> SharedMemoryWatch:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _sample(self) -> None:
+        while not self._stop.wait(0.1):
+            for maps in Path("/proc").glob("[0-9]*/maps"):
+                try:
+                    if self.text not in (maps.parent / "cmdline").read_bytes().decode(errors="replace"):
+                        continue
+                    lines = maps.read_text().splitlines()
+                except OSError:
+                    continue
+                self.seen.update(line.split()[-1] for line in lines if "/dev/shm/fastrtps_" in line)
+
+    def left_behind(self) -> list[str]:
+        stale = []
+        for segment in self.seen:
+            lock = Path(segment + "_el")
+            try:
+                fd = os.open(lock, os.O_RDWR)
+            except OSError:
+                continue  # removed: as it should be
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                stale.append(segment)
+            except OSError:
+                pass  # a live process holds it
+            finally:
+                os.close(fd)
+        return stale

@@ -36,6 +36,25 @@ def test_only_unlocked_old_segments_are_removed() -> None:
             path.unlink(missing_ok=True)  # type: ignore[attr-defined]
 
 
+def test_a_process_that_just_ended_has_its_unlocked_segments_removed() -> None:
+    tag = f"{os.getpid():x}"
+    since = time.time() - 5  # the process started 5 s ago
+    its_own = _segment(f"fastrtps_testended{tag}", age_s=2)
+    older = _segment(f"fastrtps_testolder{tag}", age_s=10)  # made before it: someone else's, not yet stale
+    brand_new = _segment(f"fastrtps_testnew{tag}", age_s=0)  # a participant may be locking it right now
+    live = _segment(f"fastrtps_testlivenew{tag}", age_s=2)
+    fd = os.open(live[1], os.O_RDWR)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        assert dds.remove_stale_shared_memory(created_since=since) >= 1
+        assert not any(p.exists() for p in its_own)  # type: ignore[attr-defined]
+        assert all(p.exists() for p in (*older, *brand_new, *live))  # type: ignore[attr-defined]
+    finally:
+        os.close(fd)
+        for path in (*older, *brand_new, *live):
+            path.unlink(missing_ok=True)  # type: ignore[attr-defined]
+
+
 def test_port_files_whose_lock_file_is_gone_are_removed() -> None:
     tag = f"{os.getpid():x}"
     orphan = dds.SHM_DIR / f"fastrtps_port9{tag}"

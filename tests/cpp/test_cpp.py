@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import run_cli, start_cli, stop_cli, wait_until
+from conftest import SharedMemoryWatch, run_cli, start_cli, stop_cli, wait_until
 from visual_odom.bundled import EXERCISES
 from visual_odom.cpp import build_student
 
@@ -362,8 +362,12 @@ def test_a_segfaulting_student_shows_as_crashed_and_the_runtime_keeps_serving(
 ) -> None:
     student = tmp_path / "crash.cpp"
     student.write_text(SEGFAULT)
-    result = run_cli("run", student, "--bag", kitti_bag, "--rate", "5", "--no-gui", "--out", tmp_path / "out")
+    with SharedMemoryWatch(str(tmp_path)) as watch:
+        result = run_cli(
+            "run", student, "--bag", kitti_bag, "--rate", "5", "--no-gui", "--out", tmp_path / "out"
+        )
     assert result.returncode == 1
+    assert watch.seen and watch.left_behind() == []  # the runtime removed what the crash left
     assert "about to crash" in result.stdout
     assert "crash.cpp crashed (killed by SIGSEGV)" in result.stderr
     assert "the runtime keeps serving" in result.stderr

@@ -3,7 +3,6 @@ never publishes) on two small bags, for real; hangs, Ctrl-C, domains and the HTM
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import signal
@@ -14,7 +13,7 @@ from pathlib import Path
 import pytest
 from playwright.sync_api import Browser
 
-from conftest import KITTI_FIXTURE, run_cli, wait_until
+from conftest import KITTI_FIXTURE, SharedMemoryWatch, run_cli, wait_until
 from visual_odom.bundled import REFERENCE
 
 CRASHER = """\
@@ -90,55 +89,6 @@ def _processes_mentioning(text: str) -> list[str]:
         if text in joined and str(os.getpid()) != cmdline.parent.name:
             found.append(joined)
     return found
-
-
-class SharedMemoryWatch:
-    """The Fast DDS segments that processes naming ``text`` map, sampled while they run; after
-    they end, ``left_behind`` names those still there with nobody holding their lock. (Other
-    sessions on this machine make and leave segments too: only ours are looked at.)"""
-
-    def __init__(self, text: str) -> None:
-        import threading
-
-        self.text, self.seen = text, set()  # type: ignore[var-annotated]
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._sample, daemon=True)
-
-    def __enter__(self) -> SharedMemoryWatch:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
-
-    def _sample(self) -> None:
-        while not self._stop.wait(0.1):
-            for maps in Path("/proc").glob("[0-9]*/maps"):
-                try:
-                    if self.text not in (maps.parent / "cmdline").read_bytes().decode(errors="replace"):
-                        continue
-                    lines = maps.read_text().splitlines()
-                except OSError:
-                    continue
-                self.seen.update(line.split()[-1] for line in lines if "/dev/shm/fastrtps_" in line)
-
-    def left_behind(self) -> list[str]:
-        stale = []
-        for segment in self.seen:
-            lock = Path(segment + "_el")
-            try:
-                fd = os.open(lock, os.O_RDWR)
-            except OSError:
-                continue  # removed: as it should be
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                stale.append(segment)
-            except OSError:
-                pass  # a live process holds it
-            finally:
-                os.close(fd)
-        return stale
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import SharedMemoryWatch, run_cli
 from visual_odom.bundled import EXERCISES
 
 TEMPLATES = EXERCISES
@@ -367,3 +367,30 @@ def test_a_killed_runtime_leaves_no_student_behind(kitti_bag: Path, tmp_path: Pa
         runner.kill()  # SIGKILL: no chance to clean up
         runner.communicate(timeout=30)
     assert wait_until(lambda: not _processes_running(student), timeout=10)
+
+
+SELF_KILLING_STUDENT = """
+import os, signal, time, WebGUI
+
+last = -1
+while True:
+    image = WebGUI.getImage()
+    if image is not None and WebGUI.getFrameIndex() != last:
+        last = WebGUI.getFrameIndex()
+        WebGUI.showEstimatedPoint([last, 0, 0])
+        if last == 2:
+            time.sleep(0.5)  # the test's watch samples every 0.1 s
+            os.kill(os.getpid(), signal.SIGKILL)  # no chance to clean up, as a C++ crash
+"""
+
+
+@pytest.mark.slow
+def test_a_killed_student_leaves_no_shared_memory_behind(kitti_bag: Path, tmp_path: Path) -> None:
+    student = tmp_path / "killed.py"
+    student.write_text(SELF_KILLING_STUDENT)
+    with SharedMemoryWatch(str(tmp_path)) as watch:
+        result = run_cli("run", student, "--bag", kitti_bag, "--lockstep", "--no-gui")
+    assert result.returncode == 1
+    assert "killed.py crashed (killed by SIGKILL)" in result.stderr
+    assert len(watch.seen) >= 2  # the student's and the runtime's segments, at least
+    assert watch.left_behind() == []  # the runtime removed what the killed process left

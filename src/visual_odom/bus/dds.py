@@ -51,19 +51,25 @@ def configure_middleware(discovery: Discovery | None = None) -> None:
 
 SHM_DIR = Path("/dev/shm")
 _STALE_AFTER_S = 30.0
+_LOCKED_WITHIN_S = 0.1
+"""A participant locks the ``_el`` file it has just made at once: in 40 start-ups watched through
+``/proc/locks``, every lock file was held when first seen (polled every millisecond)."""
 
 
-def remove_stale_shared_memory() -> int:
+def remove_stale_shared_memory(created_since: float | None = None) -> int:
     """Delete the Fast DDS shared-memory files that processes gone without cleaning up (killed,
     crashed) left behind: each holds its segment (32 MB) of RAM until removed. A file is stale when no process
-    holds the lock on its ``_el`` companion and it is older than a start-up, or (port files
-    seen here: ``fastrtps_port7411`` with no ``_el`` beside it) when its companion is gone;
-    returns how many segments were removed."""
+    holds the lock on its ``_el`` companion and it is older than a start-up or, given
+    ``created_since`` (a ``time.time()``), when it was made since then (what a student process
+    that just ended left); also (port files seen here: ``fastrtps_port7411`` with no ``_el``
+    beside it) when its companion is gone. Returns how many segments were removed."""
     removed = _remove_orphans()
     now = time.time()
     for lock_file in SHM_DIR.glob("fastrtps_*_el"):
         try:
-            if now - lock_file.stat().st_mtime < _STALE_AFTER_S:
+            made = lock_file.stat().st_mtime
+            recent = created_since is not None and created_since <= made < now - _LOCKED_WITHIN_S
+            if now - made < _STALE_AFTER_S and not recent:
                 continue
             fd = os.open(lock_file, os.O_RDWR)
         except OSError:

@@ -17,10 +17,12 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, NamedTuple
 
+from ..bus.dds import remove_stale_shared_memory
 from ..progress import PLAIN_LINE
 from .scoring import DEVKIT_KEYS, METRIC_KEYS
 from .solutions import Solution
@@ -186,6 +188,7 @@ class Runner:
             with self._children_lock:  # stop_all sees every child started, or none starts
                 if self.stopping.is_set():
                     raise KeyboardInterrupt
+                started = time.time()
                 child = subprocess.Popen(
                     command,
                     stdin=subprocess.DEVNULL,
@@ -209,6 +212,7 @@ class Runner:
             reader.join(timeout=5)
             with self._children_lock:
                 self._children.pop(child.pid, None)
+        remove_stale_shared_memory(created_since=started)  # what a run killed on its timeout left
         if self.stopping.is_set():
             raise KeyboardInterrupt
         frames_done = self.frames_done.pop(job, 0)

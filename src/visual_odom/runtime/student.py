@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import IO
 
 from .. import cpp
+from ..bus.dds import remove_stale_shared_memory
 from ..errors import StudentCodeError
 from .controls import StudentState, StudentStatus
 from .student_main import EXIT_REPORT_ENV, RUNTIME_PID_ENV
@@ -99,6 +100,8 @@ class StudentProcess:
         self._report: Path | None = None
         self.exited_at: float | None = None
         """``time.monotonic()`` of the last exit, while what it published may still be in flight."""
+        self._first_started_at: float | None = None
+        """``time.time()`` of the first run: the shared memory made since then may be the runs'."""
 
     def start(self) -> None:
         """Start a run of the file as it is on disk now; ``StudentCodeError`` (and the state
@@ -121,6 +124,8 @@ class StudentProcess:
                 command = [sys.executable, "-u", "-m", module, str(self.path), *self.args]
             self._runs += 1
             report = self._report = self._reports / f"run{self._runs}.txt"
+            if self._first_started_at is None:
+                self._first_started_at = time.time()
             self._process = subprocess.Popen(
                 command,
                 cwd=self.path.parent,
@@ -190,9 +195,14 @@ class StudentProcess:
         self.start()
 
     def close(self) -> None:
-        """Stop the run and remove the private folder."""
+        """Stop the run and remove the private folder, and the Fast DDS segments (32 MB each)
+        that a run killed, or crashed in C++, left in /dev/shm: those made since the first run
+        that nobody holds. Not after each run, while our writers may still send to the ended
+        run's port files, which the next run opens again."""
         self.stop()
         shutil.rmtree(self._reports, ignore_errors=True)
+        if self._first_started_at is not None:
+            remove_stale_shared_memory(created_since=self._first_started_at)
 
     @property
     def running(self) -> bool:
