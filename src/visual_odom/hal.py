@@ -48,6 +48,9 @@ _FRAME_NUMBERS_KEPT = 2000
 _MATCH_WAIT_S = 5.0
 
 HAL_NODE_NAME = "webgui_hal"
+HAL_READS = frozenset(t.name for t in (topics.IMAGE_RAW, topics.GT_POSE, topics.CAMERA_INFO))
+"""Topics that every HAL (this one, and C++'s ``WebGUI.hpp``) reads: the runtime holds frame 0
+until it has matched the HAL's reader on each."""
 
 stopped_by_runtime = False
 """Set by the student process's SIGTERM handler (``runtime/student_main.py``): nothing to deliver."""
@@ -109,6 +112,7 @@ class HalClient:
             topics.GT_POSE.subscription(node, self._on_pose),
             topics.CAMERA_INFO.subscription(node, self._on_camera_info),
         ]
+        assert {s.topic_name for s in inputs} >= HAL_READS  # what the runtime waits for
         written = {name for name in os.environ.get(RUNTIME_TOPICS_ENV, "").split(",") if name}
         if written:
             self._wait_for_inputs_matched([s for s in inputs if s.topic_name in written])

@@ -30,7 +30,7 @@ from ..bus.images import encode_image
 from ..bus.messages import FiniteMessages
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..errors import StudentCodeError
-from ..hal import HAL_NODE_NAME, LOCKSTEP_ENV, RUNTIME_TOPICS_ENV
+from ..hal import HAL_NODE_NAME, HAL_READS, LOCKSTEP_ENV, RUNTIME_TOPICS_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import STALL_S, RuntimeListener, SourceStatus, StudentStatus, describe_student
@@ -262,7 +262,7 @@ class Runtime:
         else:
             self.student.env.pop(LOCKSTEP_ENV, None)
 
-    def _settle(self, token: int) -> None:
+    def _settle(self, token: int, known: set[tuple[int, ...]]) -> None:
         """Our writers have matched the new readers; give the readers the same moment to match our
         writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
         A HAL tells us when: its estimate writer appears once its readers matched ours (hal.py).
@@ -272,7 +272,7 @@ class Runtime:
         gives no such sign: it gets the whole settle."""
         settled = time.monotonic() + DISCOVERY_SETTLE_S
         while time.monotonic() < settled and self._hold_token == token:
-            if self._hal_writer_matched():
+            if self._hal_writer_matched(known):
                 self._announce_camera_again()
                 return
             time.sleep(0.005)  # rclpy offers no event for a matched publisher
@@ -286,18 +286,26 @@ class Runtime:
         if self._camera_info_msg is not None and self._camera_info_pub is not None:
             self._camera_info_pub.publish(self._camera_info_msg)
 
-    def _hal_writer_matched(self) -> bool:
+    def _hal_writer_matched(self, known: set[tuple[int, ...]]) -> bool:
         """A HAL's estimate writer is in the graph and our reader has matched it, and each of our
-        input writers has matched every reader the graph shows on its topic. The graph can show
-        the HAL's estimate writer before its readers (discovery sends the two kinds apart): a
-        BEST_EFFORT writer drops what it sends before it matched, and a restarted student's
-        getGT() found no ground truth for its frame (2 of 5 fresh-clone test runs)."""
+        input writers has matched every reader the graph shows on its topic, among them a HAL
+        reader not in ``known`` (the readers there were before the student started) where a HAL
+        reads it. The graph can show the HAL's estimate writer before its readers (discovery
+        sends the two kinds apart), and one reader before another: a BEST_EFFORT writer drops
+        what it sends before it matched, and a restarted student's getGT() found no ground truth
+        for its frame (2 of 5 fresh-clone test runs; then, while only the readers the graph
+        showed were checked, in 3 more full test runs, where the last run's HAL reader could
+        still be in the graph)."""
         writers = self.node.get_publishers_info_by_topic(topics.ESTIMATED_POINT.name)
         matched: int = self._estimate_sub.get_publisher_count()
         if not (any(w.node_name == HAL_NODE_NAME for w in writers) and matched >= len(writers)):
             return False
         inputs = [self._image_pub, self._frame_number_pub, self._camera_info_pub, *self._passthrough.values()]
-        return all(self._matched_every_reader(p) for p in inputs if p is not None)
+        return all(
+            self._matched_every_reader(p, hal_not_in=known if p.topic_name in HAL_READS else None)
+            for p in inputs
+            if p is not None
+        )
 
     def _before_pass(self, number: int) -> None:
         """With ``restart_student_each_pass`` (the looping demo), every pass after the first is a
@@ -327,13 +335,13 @@ class Runtime:
         deadline = time.monotonic() + SUBSCRIBER_WAIT_S
         while not self._listens(known) and time.monotonic() < deadline and not self._closing.is_set():
             time.sleep(0.02)  # rclpy offers no event for a new subscriber
-        self._settle(self._hold_token)
+        self._settle(self._hold_token, known)
 
     # --- holding frame 0 until someone listens
     def _input_readers(self) -> set[tuple[int, ...]]:
         """GIDs of the readers on our input topics that are not our own node's (the viewer's)."""
         gids: set[tuple[int, ...]] = set()
-        for name in (topics.IMAGE_RAW.name, *self._passthrough):
+        for name in (topics.IMAGE_RAW.name, topics.CAMERA_INFO.name, *self._passthrough):
             gids.update(tuple(r.endpoint_gid) for r in self._foreign_readers(name))
         return gids
 
@@ -358,9 +366,16 @@ class Runtime:
                 return True
         return False
 
-    def _matched_every_reader(self, publisher: Publisher) -> bool:
-        """Our publisher has matched every reader the graph shows on its topic."""
+    def _matched_every_reader(
+        self, publisher: Publisher, hal_not_in: set[tuple[int, ...]] | None = None
+    ) -> bool:
+        """Our publisher has matched every reader the graph shows on its topic (given
+        ``hal_not_in``, known readers: and the graph shows a HAL's reader not among them)."""
         readers = self.node.get_subscriptions_info_by_topic(publisher.topic_name)
+        if hal_not_in is not None and not any(
+            r.node_name == HAL_NODE_NAME and tuple(r.endpoint_gid) not in hal_not_in for r in readers
+        ):
+            return False
         return int(publisher.get_subscription_count()) >= len(readers)
 
     def _listener_words(self) -> str:
@@ -397,7 +412,7 @@ class Runtime:
                 self._end_hold(token)
                 return
             time.sleep(0.02)  # rclpy offers no event for a new subscriber
-        self._settle(token)
+        self._settle(token, known)
         self._end_hold(token)
 
     def _end_hold(self, token: int | None) -> None:
