@@ -63,7 +63,7 @@ def breakdown(bag: Path) -> None:
         time.sleep(0.005)
     listening = time.monotonic()
     settle_s = runtime_module.DISCOVERY_SETTLE_S
-    runtime._settle(runtime._hold_token)  # the HAL handshake, at most the settle
+    runtime._settle(runtime._hold_token, known)  # the HAL handshake, at most the settle
     settled = time.monotonic()
     runtime._end_hold(None)
     runtime.playback.finished.wait()
