@@ -55,7 +55,7 @@ def breakdown(bag: Path) -> None:
     runtime._spin_thread_start()
     runtime.playback.start()  # held at frame 0 until the student listens
     runtime._await_pass_start()
-    known = runtime._input_readers()
+    known = runtime._known_endpoints()
     assert runtime.student is not None
     runtime.student.start()
     spawned = time.monotonic()

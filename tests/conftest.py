@@ -298,13 +298,18 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return env_dir / "bin"
 
 
+SEGMENT_IN_MAPS = re.compile(r"/dev/shm/fastrtps_\S+")
+
+
 class SharedMemoryWatch:
-    """The Fast DDS segments that processes naming ``text`` map, sampled while they run; after
-    they end, ``left_behind`` names those still there with nobody holding their lock. (Other
-    sessions on this machine make and leave segments too: only ours are looked at.)"""
+    """The Fast DDS segments that processes naming ``text`` map, sampled while they run (``seen``,
+    and ``seen_by`` each command line); after they end, ``left_behind`` names those still there
+    with nobody holding their lock. (Other sessions on this machine make and leave segments
+    too: only ours are looked at.)"""
 
     def __init__(self, text: str) -> None:
         self.text, self.seen = text, set[str]()
+        self.seen_by: dict[str, set[str]] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._sample, daemon=True)
 
@@ -320,12 +325,14 @@ class SharedMemoryWatch:
         while not self._stop.wait(0.1):
             for maps in Path("/proc").glob("[0-9]*/maps"):
                 try:
-                    if self.text not in (maps.parent / "cmdline").read_bytes().decode(errors="replace"):
+                    command = (maps.parent / "cmdline").read_bytes().decode(errors="replace")
+                    if self.text not in command:
                         continue
-                    lines = maps.read_text().splitlines()
+                    segments = set(SEGMENT_IN_MAPS.findall(maps.read_text()))
                 except OSError:
                     continue
-                self.seen.update(line.split()[-1] for line in lines if "/dev/shm/fastrtps_" in line)
+                self.seen.update(segments)
+                self.seen_by.setdefault(command.replace("\0", " "), set()).update(segments)
 
     def left_behind(self) -> list[str]:
         stale = []

@@ -49,8 +49,8 @@ _MATCH_WAIT_S = 5.0
 
 HAL_NODE_NAME = "webgui_hal"
 HAL_READS = frozenset(t.name for t in (topics.IMAGE_RAW, topics.GT_POSE, topics.CAMERA_INFO))
-"""Topics that every HAL (this one, and C++'s ``WebGUI.hpp``) reads: the runtime holds frame 0
-until it has matched the HAL's reader on each."""
+"""Topics that every HAL (this one, and C++'s in ``cpp/support/hal.cpp``) reads: the runtime
+holds frame 0 until it has matched the new HAL's reader on each."""
 
 stopped_by_runtime = False
 """Set by the student process's SIGTERM handler (``runtime/student_main.py``): nothing to deliver."""

@@ -5,11 +5,12 @@ from __future__ import annotations
 import fcntl
 import os
 import time
+from pathlib import Path
 
 from visual_odom.bus import dds
 
 
-def _segment(name: str, age_s: float) -> tuple[object, object]:
+def _segment(name: str, age_s: float) -> tuple[Path, Path]:
     segment, lock_file = dds.SHM_DIR / name, dds.SHM_DIR / f"{name}_el"
     segment.write_bytes(b"\0" * 16)
     lock_file.write_bytes(b"")
@@ -28,12 +29,12 @@ def test_only_unlocked_old_segments_are_removed() -> None:
     fcntl.flock(fd, fcntl.LOCK_EX)  # as a running participant holds it
     try:
         dds.remove_stale_shared_memory()
-        assert not any(p.exists() for p in stale)  # type: ignore[attr-defined]
-        assert all(p.exists() for p in (*fresh, *live))  # type: ignore[attr-defined]
+        assert not any(p.exists() for p in stale)
+        assert all(p.exists() for p in (*fresh, *live))
     finally:
         os.close(fd)
         for path in (*fresh, *live):
-            path.unlink(missing_ok=True)  # type: ignore[attr-defined]
+            path.unlink(missing_ok=True)
 
 
 def test_a_process_that_just_ended_has_its_unlocked_segments_removed() -> None:
@@ -41,18 +42,20 @@ def test_a_process_that_just_ended_has_its_unlocked_segments_removed() -> None:
     since = time.time() - 5  # the process started 5 s ago
     its_own = _segment(f"fastrtps_testended{tag}", age_s=2)
     older = _segment(f"fastrtps_testolder{tag}", age_s=10)  # made before it: someone else's, not yet stale
-    brand_new = _segment(f"fastrtps_testnew{tag}", age_s=0)  # a participant may be locking it right now
+    brand_new = _segment(
+        f"fastrtps_testnew{tag}", age_s=-60
+    )  # as if being made: a participant may lock it now
     live = _segment(f"fastrtps_testlivenew{tag}", age_s=2)
     fd = os.open(live[1], os.O_RDWR)
     fcntl.flock(fd, fcntl.LOCK_EX)
     try:
         assert dds.remove_stale_shared_memory(created_since=since) >= 1
-        assert not any(p.exists() for p in its_own)  # type: ignore[attr-defined]
-        assert all(p.exists() for p in (*older, *brand_new, *live))  # type: ignore[attr-defined]
+        assert not any(p.exists() for p in its_own)
+        assert all(p.exists() for p in (*older, *brand_new, *live))
     finally:
         os.close(fd)
         for path in (*older, *brand_new, *live):
-            path.unlink(missing_ok=True)  # type: ignore[attr-defined]
+            path.unlink(missing_ok=True)
 
 
 def test_port_files_whose_lock_file_is_gone_are_removed() -> None:

@@ -358,11 +358,11 @@ void exercise() {
 
 
 def test_a_segfaulting_student_shows_as_crashed_and_the_runtime_keeps_serving(
-    kitti_bag: Path, tmp_path: Path
+    kitti_bag: Path, tmp_path: Path, cpp_build_cache: Path
 ) -> None:
     student = tmp_path / "crash.cpp"
     student.write_text(SEGFAULT)
-    with SharedMemoryWatch(str(tmp_path)) as watch:
+    with SharedMemoryWatch(str(cpp_build_cache)) as watch:  # the student runs from the build cache
         result = run_cli(
             "run", student, "--bag", kitti_bag, "--rate", "5", "--no-gui", "--out", tmp_path / "out"
         )

@@ -392,5 +392,6 @@ def test_a_killed_student_leaves_no_shared_memory_behind(kitti_bag: Path, tmp_pa
         result = run_cli("run", student, "--bag", kitti_bag, "--lockstep", "--no-gui")
     assert result.returncode == 1
     assert "killed.py crashed (killed by SIGKILL)" in result.stderr
-    assert len(watch.seen) >= 2  # the student's and the runtime's segments, at least
+    students = [segments for command, segments in watch.seen_by.items() if "student_main" in command]
+    assert students and all(students)  # the watch saw the student's own segments
     assert watch.left_behind() == []  # the runtime removed what the killed process left

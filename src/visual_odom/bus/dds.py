@@ -60,9 +60,11 @@ def remove_stale_shared_memory(created_since: float | None = None) -> int:
     """Delete the Fast DDS shared-memory files that processes gone without cleaning up (killed,
     crashed) left behind: each holds its segment (32 MB) of RAM until removed. A file is stale when no process
     holds the lock on its ``_el`` companion and it is older than a start-up or, given
-    ``created_since`` (a ``time.time()``), when it was made since then (what a student process
-    that just ended left); also (port files seen here: ``fastrtps_port7411`` with no ``_el``
-    beside it) when its companion is gone. Returns how many segments were removed."""
+    ``created_since`` (a ``time.time()``), made since then: any process's, not only the caller's
+    children's, which is safe because a live participant holds its lock from the moment it
+    makes the file, so an unlocked one belongs to a process that is gone. Also (port files seen
+    here: ``fastrtps_port7411`` with no ``_el`` beside it) when its companion is gone. Returns
+    how many segments were removed."""
     removed = _remove_orphans()
     now = time.time()
     for lock_file in SHM_DIR.glob("fastrtps_*_el"):

@@ -230,7 +230,7 @@ class Runtime:
         self._await_pass_start()
         if self._bridge:
             self._say(f"run {self._run}: {self._describe_input(started=False)}")
-        known = self._input_readers()
+        known = self._known_endpoints()
         if self.student is not None:
             self.student.start()
         self._hold_for_listener(known)
@@ -265,7 +265,9 @@ class Runtime:
     def _settle(self, token: int, known: set[tuple[int, ...]]) -> None:
         """Our writers have matched the new readers; give the readers the same moment to match our
         writers, or a BEST_EFFORT reader drops the first messages (cf. `ros2 bag play --delay`).
-        A HAL tells us when: its estimate writer appears once its readers matched ours (hal.py).
+        A HAL tells us when: its estimate writer appears once its readers matched ours (hal.py);
+        ``known``, the endpoints there were before the student started, tells the new HAL's
+        from the last run's, which stay in the graph a moment (a killed one, for its lease).
         That handshake took 74–87 ms in place of the 1 s settle, which was 1.0 s of a 5.6 s eval
         of 300 frames (bench/eval.py), and the settle was not always enough: a restarted
         student missed frames 0 and 1 (seen once in five full test runs). A ROS 2-direct node
@@ -287,18 +289,19 @@ class Runtime:
             self._camera_info_pub.publish(self._camera_info_msg)
 
     def _hal_writer_matched(self, known: set[tuple[int, ...]]) -> bool:
-        """A HAL's estimate writer is in the graph and our reader has matched it, and each of our
-        input writers has matched every reader the graph shows on its topic, among them a HAL
-        reader not in ``known`` (the readers there were before the student started) where a HAL
-        reads it. The graph can show the HAL's estimate writer before its readers (discovery
-        sends the two kinds apart), and one reader before another: a BEST_EFFORT writer drops
-        what it sends before it matched, and a restarted student's getGT() found no ground truth
-        for its frame (2 of 5 fresh-clone test runs; then, while only the readers the graph
-        showed were checked, in 3 more full test runs, where the last run's HAL reader could
-        still be in the graph)."""
+        """A HAL's estimate writer not in ``known`` (the endpoints there were before the student
+        started) is in the graph and our reader has matched it, and each of our input writers has
+        matched every reader the graph shows on its topic, among them a HAL reader not in
+        ``known`` where a HAL reads it. The graph can show the HAL's estimate writer before its
+        readers (discovery sends the two kinds apart), and one reader before another: a
+        BEST_EFFORT writer drops what it sends before it matched, and a restarted student's
+        getGT() found no ground truth for its frame (2 of 5 fresh-clone test runs; then, while
+        only the readers the graph showed were checked, in 3 more full test runs, where the last
+        run's HAL reader could still be in the graph)."""
         writers = self.node.get_publishers_info_by_topic(topics.ESTIMATED_POINT.name)
         matched: int = self._estimate_sub.get_publisher_count()
-        if not (any(w.node_name == HAL_NODE_NAME for w in writers) and matched >= len(writers)):
+        new_hal = any(w.node_name == HAL_NODE_NAME and tuple(w.endpoint_gid) not in known for w in writers)
+        if not (new_hal and matched >= len(writers)):
             return False
         inputs = [self._image_pub, self._frame_number_pub, self._camera_info_pub, *self._passthrough.values()]
         return all(
@@ -326,7 +329,7 @@ class Runtime:
         deadline = time.monotonic() + SUBSCRIBER_WAIT_S
         while self._input_readers() and time.monotonic() < deadline:
             time.sleep(0.02)  # rclpy offers no event for a subscriber leaving
-        known = self._input_readers()
+        known = self._known_endpoints()
         try:
             self.student.start()
         except StudentCodeError:
@@ -338,6 +341,12 @@ class Runtime:
         self._settle(self._hold_token, known)
 
     # --- holding frame 0 until someone listens
+    def _known_endpoints(self) -> set[tuple[int, ...]]:
+        """GIDs of the readers on our input topics and the writers of estimates there are now,
+        before a student starts: the hold waits for new ones."""
+        writers = self.node.get_publishers_info_by_topic(topics.ESTIMATED_POINT.name)
+        return self._input_readers() | {tuple(w.endpoint_gid) for w in writers}
+
     def _input_readers(self) -> set[tuple[int, ...]]:
         """GIDs of the readers on our input topics that are not our own node's (the viewer's)."""
         gids: set[tuple[int, ...]] = set()
@@ -369,8 +378,8 @@ class Runtime:
     def _matched_every_reader(
         self, publisher: Publisher, hal_not_in: set[tuple[int, ...]] | None = None
     ) -> bool:
-        """Our publisher has matched every reader the graph shows on its topic (given
-        ``hal_not_in``, known readers: and the graph shows a HAL's reader not among them)."""
+        """Our publisher has matched every reader the graph shows on its topic, and, given
+        ``hal_not_in`` (the known readers), the graph shows a HAL reader there that is not one of them."""
         readers = self.node.get_subscriptions_info_by_topic(publisher.topic_name)
         if hal_not_in is not None and not any(
             r.node_name == HAL_NODE_NAME and tuple(r.endpoint_gid) not in hal_not_in for r in readers
@@ -714,7 +723,7 @@ class Runtime:
             self._start_over(source, held=self._holds)
             self._await_pass_start()
             self._say(f"run {self._run}: {self._describe_input()}")
-            known = self._input_readers()
+            known = self._known_endpoints()
             if self.student is not None:
                 try:
                     self.student.start()

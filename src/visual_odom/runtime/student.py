@@ -196,9 +196,10 @@ class StudentProcess:
 
     def close(self) -> None:
         """Stop the run and remove the private folder, and the Fast DDS segments (32 MB each)
-        that a run killed, or crashed in C++, left in /dev/shm: those made since the first run
-        that nobody holds. Not after each run, while our writers may still send to the ended
-        run's port files, which the next run opens again."""
+        that a run killed, or crashed in C++, left in /dev/shm (``remove_stale_shared_memory``
+        with the first run's start). Once, when the runtime closes (an eval, a run of grade, the
+        viewer's Ctrl-C), not at each restart: a process that starts sweeps on its own, and
+        until we close, our writers may still send to the ended run's ports."""
         self.stop()
         shutil.rmtree(self._reports, ignore_errors=True)
         if self._first_started_at is not None:
