@@ -42,9 +42,8 @@ def test_a_process_that_just_ended_has_its_unlocked_segments_removed() -> None:
     since = time.time() - 5  # the process started 5 s ago
     its_own = _segment(f"fastrtps_testended{tag}", age_s=2)
     older = _segment(f"fastrtps_testolder{tag}", age_s=10)  # made before it: someone else's, not yet stale
-    brand_new = _segment(
-        f"fastrtps_testnew{tag}", age_s=-60
-    )  # as if being made: a participant may lock it now
+    # As if being made (dated ahead): its participant may be about to lock it.
+    brand_new = _segment(f"fastrtps_testnew{tag}", age_s=-60)
     live = _segment(f"fastrtps_testlivenew{tag}", age_s=2)
     fd = os.open(live[1], os.O_RDWR)
     fcntl.flock(fd, fcntl.LOCK_EX)

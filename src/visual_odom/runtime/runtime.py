@@ -300,8 +300,7 @@ class Runtime:
         run's HAL reader could still be in the graph)."""
         writers = self.node.get_publishers_info_by_topic(topics.ESTIMATED_POINT.name)
         matched: int = self._estimate_sub.get_publisher_count()
-        new_hal = any(w.node_name == HAL_NODE_NAME and tuple(w.endpoint_gid) not in known for w in writers)
-        if not (new_hal and matched >= len(writers)):
+        if not (_new_hal_endpoint(writers, known) and matched >= len(writers)):
             return False
         inputs = [self._image_pub, self._frame_number_pub, self._camera_info_pub, *self._passthrough.values()]
         return all(
@@ -381,9 +380,7 @@ class Runtime:
         """Our publisher has matched every reader the graph shows on its topic, and, given
         ``hal_not_in`` (the known readers), the graph shows a HAL reader there that is not one of them."""
         readers = self.node.get_subscriptions_info_by_topic(publisher.topic_name)
-        if hal_not_in is not None and not any(
-            r.node_name == HAL_NODE_NAME and tuple(r.endpoint_gid) not in hal_not_in for r in readers
-        ):
+        if hal_not_in is not None and not _new_hal_endpoint(readers, hal_not_in):
             return False
         return int(publisher.get_subscription_count()) >= len(readers)
 
@@ -815,6 +812,11 @@ class Runtime:
             return False
         self._listeners.append(listener)
         return True
+
+
+def _new_hal_endpoint(endpoints: list[TopicEndpointInfo], known: set[tuple[int, ...]]) -> bool:
+    """One of ``endpoints`` is a HAL's and not one of ``known`` (GIDs): the new student's."""
+    return any(e.node_name == HAL_NODE_NAME and tuple(e.endpoint_gid) not in known for e in endpoints)
 
 
 def _image_message(frame: Frame) -> bytes:
