@@ -4,11 +4,15 @@ Part 1 runs the steps of ``eval`` in this process, one at a time, on the real ru
 student process (the bundled HAL reference, ``--scale gt``), and prints how long each took:
 building the runtime, the student's process starting until it subscribes, the discovery settle,
 the frames (per frame: out → estimate in, what the HAL measured as the solution's time, and
-estimate in → next frame out), the end-of-input wait and the shut-down. Part 2 times
+estimate in → next frame out; the runtime sends each frame while the student works on the last, as
+``eval`` does), the end-of-input wait and the shut-down. Part 2 times
 ``visual-odom eval BAG`` as a user runs it, ``--repeat`` times, and prints medians against the
-target (wall ≤ VO time + 2 s). Part 3 (``--grade``) times ``visual-odom grade`` of several
-copies of the reference with ``--jobs 1`` and ``--jobs 2`` and prints the throughput ratio.
-Asserts nothing; figures vary with the load of this shared 2-core machine.
+target (wall ≤ VO time + 2 s), the VO time read two ways: the sum of what the HAL measured, and the
+odometry alone run over the same frames in this process, with nothing else going on (what the
+issue calls "the odometry itself": the HAL's figure also holds the frame transfers that overlap
+the solution, the runtime sending the next frame ahead). Part 3 (``--grade``) times
+``visual-odom grade`` of several copies of the reference with ``--jobs 1`` and ``--jobs 2`` and
+prints the throughput ratio. Asserts nothing; figures vary with the load of this shared 2-core machine.
 
     .venv/bin/python bench/eval.py [--data ../shared/data/kitti00_300f] [--frames N] [--repeat 3] [--grade]
 """
@@ -16,6 +20,7 @@ Asserts nothing; figures vary with the load of this shared 2-core machine.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import statistics
@@ -49,7 +54,9 @@ def breakdown(bag: Path) -> None:
 
     imported = time.monotonic()
     source = open_source(bag=bag)
-    runtime = Runtime(source, lockstep=True, student_path=REFERENCE, student_args=("--scale", "gt"))
+    runtime = Runtime(
+        source, lockstep=True, student_path=REFERENCE, student_args=("--scale", "gt"), frames_ahead=1
+    )
     built = time.monotonic()
     # The steps of Runtime.start(), apart (private on purpose: this is what is being timed).
     runtime._spin_thread_start()
@@ -76,8 +83,8 @@ def breakdown(bag: Path) -> None:
     in_times = [recorder.estimated_at.get(stamp) for stamp, _ in sent]
     pairs = list(zip(out_times, in_times, strict=True))
     turnaround = [(arrived - out) * 1e3 for out, arrived in pairs if arrived is not None]
-    following = zip(in_times, out_times[1:], strict=False)
-    gaps = [(nxt - arrived) * 1e3 for arrived, nxt in following if arrived is not None]
+    answered = [t for t in in_times if t is not None]
+    intervals = [(later - earlier) * 1e3 for earlier, later in itertools.pairwise(answered)]
     processing = list(recorder.processing_ms)
     runtime.close()
     closed = time.monotonic()
@@ -112,11 +119,41 @@ def breakdown(bag: Path) -> None:
     vo_s = sum(processing) / 1e3
     print(f"  {'VO time: sum of what the HAL measured':<52} {vo_s:7.3f} s")
     print(
-        f"  per frame (median ms): out -> estimate in {_median(turnaround):.2f}, solution (HAL) "
-        f"{_median(processing):.2f}, estimate in -> next out {_median(gaps):.2f}; first frame out -> "
-        f"estimate {turnaround[0] if turnaround else float('nan'):.0f} ms"
+        f"  per frame (median ms): estimate to next estimate {_median(intervals):.2f}, of which the "
+        f"solution (HAL) {_median(processing):.2f}; frame out -> its estimate in {_median(turnaround):.2f} "
+        f"(sent while the student works on the frame before); first frame out -> estimate "
+        f"{turnaround[0] if turnaround else float('nan'):.0f} ms"
     )
     print(f"  ate_sim3_rmse_m {values['ate_sim3_rmse_m']}")
+
+
+def odometry_alone_s(bag: Path) -> float:
+    """The reference odometry (``--scale gt``) over the bag's frames in this process, timed per
+    frame as the HAL times it, frames read beforehand: seconds in all."""
+    from visual_odom.odometry import (
+        GroundPlaneParams,
+        MotionTracker,
+        OdometryParams,
+        TrajectoryEstimator,
+        scale_policy,
+    )
+    from visual_odom.sources import open_source
+
+    source = open_source(bag=bag)
+    items = list(source.items())
+    source.close()
+    images = [item.frame.image for item in items if item.frame is not None]
+    truth = [item.ground_truth.xyz for item in items if item.ground_truth is not None]
+    camera = source.intrinsics
+    assert camera is not None, f"{bag} has no camera_info"
+    policy = scale_policy("gt", true_positions_m=dict(enumerate(truth)), ground=GroundPlaneParams(1.65, 0.0))
+    odometer = TrajectoryEstimator(MotionTracker(camera.matrix, OdometryParams()), policy)
+    seconds = 0.0
+    for image in images:
+        started = time.perf_counter()
+        odometer.process(image)
+        seconds += time.perf_counter() - started
+    return seconds
 
 
 def command(bag: Path, repeat: int, env: dict[str, str]) -> None:
@@ -141,13 +178,15 @@ def command(bag: Path, repeat: int, env: dict[str, str]) -> None:
             vo_ms.append(values["vo_ms_per_frame_median"])
             frames = values["frames_total"]
     vo_s = _median(vo_ms) * frames / 1e3
+    alone_s = odometry_alone_s(bag)
     print(f"visual-odom eval BAG, {repeat} runs, medians ({frames} frames):")
     print(f"  command, start to exit       {_median(totals):6.2f} s  (runs: {_list(totals)})")
     print(f"  printed wall_s               {_median(walls):6.2f} s  (runs: {_list(walls)})")
     print(f"  VO time (median ms × frames) {vo_s:6.2f} s  ({_median(vo_ms):.2f} ms/frame)")
-    print(
-        f"  target wall_s ≤ VO + 2 s = {vo_s + 2:.2f} s: {'met' if _median(walls) <= vo_s + 2 else 'NOT met'}"
-    )
+    print(f"  odometry alone, this process   {alone_s:6.2f} s  ({alone_s / frames * 1e3:.2f} ms/frame)")
+    for label, seconds in (("the HAL's VO", vo_s), ("the odometry alone", alone_s)):
+        met = "met" if _median(walls) <= seconds + 2 else "NOT met"
+        print(f"  target wall_s ≤ {label} + 2 s = {seconds + 2:.2f} s: {met}")
 
 
 def grade_throughput(bag: Path, copies: int, repeat: int, env: dict[str, str]) -> None:

@@ -359,6 +359,7 @@ def evaluate(
             student_args=options.args,
             lockstep_timeout_s=frame_timeout_s,
             give_up=True,
+            frames_ahead=1,
         )
         output: deque[str] = deque(maxlen=50)
         runtime.add_console_listener(output.append)

@@ -13,7 +13,7 @@ import os
 import sys
 import threading
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Sequence
 
 import cv2
@@ -63,6 +63,10 @@ instead, a restarted student on 2 loaded cores missed frames 0 and 1)."""
 LOCKSTEP_ENV = "VISUAL_ODOM_LOCKSTEP"
 """Set (to 1) by the runtime for a student process it paces in lockstep (``eval``, ``grade``,
 ``run --lockstep``): ``Frequency.tick`` ends its sleep as soon as the next frame is there."""
+FRAMES_AHEAD_ENV = "VISUAL_ODOM_FRAMES_AHEAD"
+"""Set by the runtime for a student in lockstep that it sends that many frames ahead of the one
+being worked on (``eval``, ``grade``): the HAL hands them out as lockstep without frames ahead
+would, so the next one is there as soon as its estimate has gone out (see ``_next_frame``)."""
 SHOWN_PIXELS = 1920 * 1080
 """``showImage`` scales images down to ``topics.DEBUG_IMAGE_WIDTH`` wide and, a tall one, to
 this many pixels before they go on the bus: 8000×8000 debug frames took the runtime to 1.67 GB."""
@@ -97,9 +101,14 @@ class HalClient:
         rclpy.init(context=self._context)
         self._node = rclpy.create_node(HAL_NODE_NAME, context=self._context, start_parameter_services=False)
         self._lock = threading.Condition()
-        self._newest_raw: bytes | None = None
+        self._frames_ahead = int(os.environ.get(FRAMES_AHEAD_ENV) or 0)
+        self._raw_frames: deque[tuple[int, bytes]] = deque(maxlen=self._frames_ahead + 2)
+        """(index, message) of the newest frames received, the first one received being index 0:
+        the one returned last and those sent ahead of it."""
         self._received = 0
         self._returned_index = -1
+        self._answered_index = -1
+        """The index of the frame returned last when an estimate last went out."""
         self._returned_stamp_ns: int | None = None
         self._ground_truth = TruthBuffer()
         self._frame_numbers: OrderedDict[int, int] = OrderedDict()
@@ -170,7 +179,7 @@ class HalClient:
     # --- bus callbacks: store, never compute
     def _on_image(self, raw: bytes) -> None:
         with self._lock:
-            self._newest_raw = raw
+            self._raw_frames.append((self._received, raw))
             self._received += 1
             self._lock.notify_all()
 
@@ -199,10 +208,10 @@ class HalClient:
             # Nothing new yet: wait a moment for it. A loop polling getImage() then leaves the
             # GIL to the bus thread instead of starving it (Python hands the GIL over only
             # every 5 ms), which is what delivers the next frame.
-            self._lock.wait_for(lambda: self._received - 1 != self._returned_index, timeout=_POLL_WAIT_S)
-            raw, index = self._newest_raw, self._received - 1
-        if raw is None:
-            return None
+            self._lock.wait_for(self._has_next_frame, timeout=_POLL_WAIT_S)
+            if not self._raw_frames:
+                return None
+            index, raw = self._next_frame()
         stamp_ns, image = decode_image(raw)
         with self._lock:
             if index != self._returned_index:
@@ -213,7 +222,27 @@ class HalClient:
     def wait_for_new_frame(self, timeout_s: float) -> None:
         """Until a frame arrives that getImage() has not returned yet, or ``timeout_s``."""
         with self._lock:
-            self._lock.wait_for(lambda: self._received - 1 != self._returned_index, timeout=timeout_s)
+            self._lock.wait_for(self._has_next_frame, timeout=timeout_s)
+
+    def _has_next_frame(self) -> bool:
+        """getImage() would return a frame it has not returned yet (under ``_lock``)."""
+        return self._next_frame()[0] != self._returned_index if self._raw_frames else False
+
+    def _next_frame(self) -> tuple[int, bytes]:
+        """(index, message) of the frame getImage() returns now (under ``_lock``; one received).
+
+        The newest, unless the runtime sends frames ahead: then the one after the frame returned
+        last once that one has its estimate, or once the runtime sent more than it sends ahead
+        (it went on without the estimate: a timeout), else the last one again. That is what
+        lockstep without frames ahead shows, where the next frame comes only then."""
+        if not self._frames_ahead:
+            return self._raw_frames[-1]
+        later = [f for f in self._raw_frames if f[0] > self._returned_index]
+        current = [f for f in self._raw_frames if f[0] == self._returned_index]
+        moved_on = self._answered_index == self._returned_index or len(later) > self._frames_ahead
+        if later and (moved_on or not current):
+            return later[0]
+        return current[0] if current else self._raw_frames[-1]
 
     def frame_index(self) -> int:
         """The source's number of the frame getImage() last returned, within the current pass
@@ -286,6 +315,9 @@ class HalClient:
         self._stamp(msg.header)
         msg.point.x, msg.point.y, msg.point.z = x, y, z
         self._point_pub.publish(msg)
+        with self._lock:
+            self._answered_index = self._returned_index
+            self._lock.notify_all()
         if self._returned_at is not None:  # the first estimate of this frame
             self._processing_pub.publish(Float32(data=(time.perf_counter() - self._returned_at) * 1e3))
             self._returned_at = None

@@ -143,6 +143,52 @@ def test_eval_scores_the_cpp_reference_like_a_python_solution(kitti_bag: Path, t
     assert np.abs(quaternions[-1, :3]).max() > 1e-3  # it publishes its orientation (show_estimated_pose)
 
 
+# As tests/runtime/test_frames_ahead.py's HAL student: 30 ms a frame, each frame asked for twice,
+# no estimate for frame 3.
+HAL_SEEING_FRAMES = r"""
+#include <chrono>
+#include <fstream>
+#include <thread>
+#include <vector>
+#include "WebGUI.hpp"
+
+void exercise() {
+  std::vector<long> seen, again;
+  while (seen.size() < 20) {
+    cv::Mat image = WebGUI::get_image();
+    if (image.empty() || (!seen.empty() && WebGUI::get_frame_index() == seen.back())) continue;
+    seen.push_back(WebGUI::get_frame_index());
+    WebGUI::get_image();
+    again.push_back(WebGUI::get_frame_index());
+    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+    std::ofstream out("seen.json");
+    out << "{\"seen\": [";
+    for (size_t i = 0; i < seen.size(); ++i) out << (i ? ", " : "") << seen[i];
+    out << "], \"again\": [";
+    for (size_t i = 0; i < again.size(); ++i) out << (i ? ", " : "") << again[i];
+    out << "]}";
+    out.close();
+    if (seen.back() != 3) WebGUI::show_estimated_point(WebGUI::get_gt());
+  }
+}
+"""
+
+
+def test_eval_sends_a_cpp_hal_student_its_frames_as_lockstep_shows_them(
+    kitti_bag: Path, tmp_path: Path
+) -> None:
+    student = tmp_path / "exercise.cpp"
+    student.write_text(HAL_SEEING_FRAMES)
+    result = run_cli(
+        "eval", kitti_bag, "--solution", student, "--frame-timeout", "1", "--json", tmp_path / "m.json"
+    )
+    assert result.returncode == 1, result.stdout + result.stderr  # frame 3 has no estimate
+    seen = json.loads((tmp_path / "seen.json").read_text())
+    assert seen["seen"] == list(range(20)) and seen["again"] == seen["seen"]
+    metrics = json.loads((tmp_path / "m.json").read_text())
+    assert metrics["frames_estimated"] == 19 and metrics["ate_sim3_rmse_m"] < 1e-6  # its own ground truth
+
+
 EXERCISE_SKELETON = """\
 #ifndef USER_NODE
 #define USER_NODE

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from visual_odom.runtime.playback import Playback
 from visual_odom.sources import SourceItem, open_source
+from visual_odom.types import Frame
 
 
 class Emitted:
@@ -79,4 +80,36 @@ def test_a_step_while_playing_is_ignored_and_each_loop_is_a_new_pass(kitti_bag: 
         frames = emitted.frames()
         assert frames[:40] == list(range(20)) * 2  # every pass starts at frame 0
     finally:
+        playback.stop()
+
+
+def test_in_lockstep_frames_ahead_lets_that_many_more_frames_out_before_the_gate(kitti_bag: Path) -> None:
+    emitted = Emitted()
+    gated: list[int] = []
+    answered = threading.Semaphore(0)
+
+    def gate(frame: Frame) -> None:  # the estimate of ``frame`` comes when the test says
+        with emitted.changed:
+            gated.append(frame.number)
+            emitted.changed.notify_all()
+        assert answered.acquire(timeout=20)
+
+    playback = Playback(open_source(bag=kitti_bag), emitted, gate=gate, lockstep=True)
+    playback.frames_ahead = 1
+    playback.start()
+    try:
+        emitted.wait_for(lambda items: ("frame", 1) in items)
+        emitted.wait_for(lambda items: gated == [0])  # frame 1 went out with frame 0 unanswered...
+        assert emitted.frames() == [0, 1]  # ...and frame 2 waits for frame 0's estimate
+        answered.release()
+        emitted.wait_for(lambda items: ("frame", 2) in items and gated == [0, 1])
+        assert emitted.frames() == [0, 1, 2]
+        for _ in range(18):
+            answered.release()
+        assert playback.finished.wait(timeout=30)
+        # the pass's end waits for its last frame, whose estimate answers for the one before too
+        assert emitted.frames() == list(range(20)) and gated == [*range(18), 19]
+    finally:
+        for _ in range(3):
+            answered.release()
         playback.stop()

@@ -6,6 +6,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from functools import partial
 
@@ -56,6 +57,10 @@ class Playback:
         self.passes = 0
         """Passes started (the first is 1): each restart and each loop starts one."""
         self._step_credit = 0
+        self.frames_ahead = 0
+        """In lockstep, how many frames may go out beyond the oldest one still unanswered: 0 holds
+        each frame until the last one's estimate; 1 sends the next while the student works on
+        the last (a batch run with a HAL student, which takes frames in order: see the runtime)."""
         self.rate = rate
         self.loop = loop
         self.paused = False
@@ -190,20 +195,21 @@ class Playback:
         In lockstep the gate holds a frame's successor, not the items after it, so ground
         truth recorded beside a frame goes out with it."""
         pace = _Pace()
-        previous: Frame | None = None
+        unanswered: deque[Frame] = deque()  # sent and not yet waited for, oldest first
         for item in self._announced(source.items(), source):
             if self._prepare is not None:
                 self._prepare(item)
-            if item.frame is not None and previous is not None and self._gate is not None and self.lockstep:
-                self._gate(previous)
+            if item.frame is not None and self._gate is not None and self.lockstep:
+                while len(unanswered) > self.frames_ahead:
+                    self._gate(unanswered.popleft())
             if not self._wait_until_due(item, generation, pace):
                 return False
             self._emit(item)
             if item.frame is not None:
                 self._count_frame()
-                previous = item.frame
-        if previous is not None and self._gate is not None and self.lockstep:
-            self._gate(previous)
+                unanswered.append(item.frame)
+        if unanswered and self._gate is not None and self.lockstep:
+            self._gate(unanswered[-1])  # its estimate answers for the frames before it too
         return True
 
     def _announced(self, items: Iterator[SourceItem], source: FrameSource) -> Iterator[SourceItem]:

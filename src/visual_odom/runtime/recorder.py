@@ -75,9 +75,12 @@ class Recorder:
         with self._lock:
             self.ground_truth[position.stamp_ns] = position
 
-    def has_estimate_since_sent(self, stamp_ns: int) -> bool:
+    def answered_since_sent(self, stamp_ns: int) -> bool:
+        """An estimate of this frame, or of a later frame of its pass, came since it went out:
+        a student that skipped it has moved on."""
         with self._lock:
-            return stamp_ns in self.estimated_at
+            index = self._pass_index.get(stamp_ns)
+            return stamp_ns in self.estimated_at or (index is not None and self._newest_answered >= index)
 
     def add_estimate(self, position: StampedPose) -> bool:
         """Keep an estimate of a frame published (or whose ground truth was) in this pass; False

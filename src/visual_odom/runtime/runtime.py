@@ -30,7 +30,7 @@ from ..bus.images import encode_image
 from ..bus.messages import FiniteMessages
 from ..calibration import KITTI_EXERCISE_INTRINSICS, estimate_intrinsics
 from ..errors import StudentCodeError
-from ..hal import HAL_NODE_NAME, HAL_READS, LOCKSTEP_ENV, RUNTIME_TOPICS_ENV
+from ..hal import FRAMES_AHEAD_ENV, HAL_NODE_NAME, HAL_READS, LOCKSTEP_ENV, RUNTIME_TOPICS_ENV
 from ..sources import FrameSource, SourceItem, open_source
 from ..types import CameraIntrinsics, Frame, ns_to_stamp
 from .controls import STALL_S, RuntimeListener, SourceStatus, StudentStatus, describe_student
@@ -114,12 +114,16 @@ class Runtime:
         hold_timeout_s: float | None = SUBSCRIBER_WAIT_S,
         reload: bool = False,
         give_up: bool = False,
+        frames_ahead: int = 0,
     ) -> None:
         """``wait_for_listener``: hold frame 0 until a node (the student's, or any with no
         student) subscribes to the input, or ``resume`` (Play); ``hold_timeout_s``: then play
         anyway (None: wait for Play). ``reload``: a saved change to the student's file is a new run.
         ``give_up``: in lockstep, end the input with ``LockstepGaveUp`` once the solution has
-        let ``GIVE_UP_TIMEOUTS`` frames in a row time out (batch runs; a viewer waits on)."""
+        let ``GIVE_UP_TIMEOUTS`` frames in a row time out (batch runs; a viewer waits on).
+        ``frames_ahead``: in lockstep with a HAL student, send that many frames beyond the one it
+        works on (``Playback.frames_ahead``), so the next frame is there when its estimate goes
+        out (batch runs)."""
         configure_middleware()
         self.context = Context()
         rclpy.init(context=self.context)
@@ -130,6 +134,7 @@ class Runtime:
         self.executor.add_node(self.node)
         self.recorder = Recorder(ros_domain_id=self.context.get_domain_id())
         self._give_up = give_up
+        self._frames_ahead = frames_ahead
         self._timeouts_in_a_row = 0
         self._calib = calib
         self._bridge = bridge
@@ -261,6 +266,10 @@ class Runtime:
             self.student.env[LOCKSTEP_ENV] = "1"
         else:
             self.student.env.pop(LOCKSTEP_ENV, None)
+        if on and self._frames_ahead:
+            self.student.env[FRAMES_AHEAD_ENV] = str(self._frames_ahead)
+        else:
+            self.student.env.pop(FRAMES_AHEAD_ENV, None)
 
     def _settle(self, token: int, known: set[tuple[int, ...]]) -> None:
         """Our writers have matched the new readers; give the readers the same moment to match our
@@ -276,8 +285,12 @@ class Runtime:
         while time.monotonic() < settled and self._hold_token == token:
             if self._hal_writer_matched(known):
                 self._announce_camera_again()
+                # A HAL takes the frames sent ahead in order (FRAMES_AHEAD_ENV) and pairs its
+                # inputs by stamp; a ROS 2-direct node may pair the newest of each.
+                self.playback.frames_ahead = self._frames_ahead
                 return
             time.sleep(0.005)  # rclpy offers no event for a matched publisher
+        self.playback.frames_ahead = 0
         time.sleep(max(0.0, settled - time.monotonic()))
 
     def _announce_camera_again(self) -> None:
@@ -599,7 +612,7 @@ class Runtime:
         deadline = time.monotonic() + timeout_s
         generation = self.playback.generation
         with self._estimate_arrived:
-            while not self.recorder.has_estimate_since_sent(stamp_ns):
+            while not self.recorder.answered_since_sent(stamp_ns):
                 if not self._student_may_answer():
                     return "no student"
                 if self.playback.generation != generation:

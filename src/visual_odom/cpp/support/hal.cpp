@@ -17,6 +17,8 @@
 #include <std_msgs/msg/float32.hpp>
 #include <string>
 #include <thread>
+#include <tuple>
+#include <utility>
 
 #include "Frequency.hpp"
 #include "WebGUI.hpp"
@@ -39,6 +41,13 @@ constexpr auto kMatchWait = std::chrono::seconds(5);
 constexpr const char* kRuntimeTopicsEnv = "VISUAL_ODOM_RUNTIME_TOPICS";
 /// Set by the runtime for a student it paces in lockstep (hal.py's LOCKSTEP_ENV).
 constexpr const char* kLockstepEnv = "VISUAL_ODOM_LOCKSTEP";
+/// Set by the runtime for a student it sends frames ahead to (hal.py's FRAMES_AHEAD_ENV).
+constexpr const char* kFramesAheadEnv = "VISUAL_ODOM_FRAMES_AHEAD";
+
+size_t frames_ahead_from_env() {
+  const char* env = std::getenv(kFramesAheadEnv);
+  return env == nullptr || *env == '\0' ? 0 : static_cast<size_t>(std::strtoul(env, nullptr, 10));
+}
 constexpr size_t kTruthKept = 2000;  // as bus/truth.py: far more than frames in flight
 
 int64_t stamp_ns(const builtin_interfaces::msg::Time& t) { return int64_t{t.sec} * 1000000000LL + t.nanosec; }
@@ -127,14 +136,14 @@ class HalClient {
   /// Until a frame arrives that get_image() has not returned yet, or `timeout` (lockstep's tick).
   void wait_for_new_frame(std::chrono::duration<double> timeout) {
     std::unique_lock<std::mutex> lock(mutex_);
-    changed_.wait_for(lock, timeout, [this] { return received_ - 1 != returned_index_; });
+    changed_.wait_for(lock, timeout, [this] { return has_next_frame(); });
   }
 
   // --- bus callbacks: store, never compute
   void on_image(Image::SharedPtr message) {
     std::lock_guard<std::mutex> lock(mutex_);
-    newest_ = std::move(message);
-    ++received_;
+    frames_.emplace_back(received_++, std::move(message));
+    if (frames_.size() > frames_ahead_ + 2) frames_.pop_front();  // the current one and those ahead
     changed_.notify_all();
   }
 
@@ -166,11 +175,10 @@ class HalClient {
       std::unique_lock<std::mutex> lock(mutex_);
       // Nothing new yet: wait a moment for it (as the Python HAL), so a loop polling get_image()
       // gets the next frame as soon as it arrives.
-      changed_.wait_for(lock, kPollWait, [this] { return received_ - 1 != returned_index_; });
-      message = newest_;
-      index = received_ - 1;
+      changed_.wait_for(lock, kPollWait, [this] { return has_next_frame(); });
+      if (frames_.empty()) return cv::Mat();
+      std::tie(index, message) = next_frame();
     }
-    if (!message) return cv::Mat();
     cv::Mat image = cv_bridge::toCvCopy(*message, "bgr8")->image;
     std::lock_guard<std::mutex> lock(mutex_);
     if (index != returned_index_) returned_at_ = Clock::now();
@@ -253,6 +261,8 @@ class HalClient {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       returned_at.swap(returned_at_);
+      answered_index_ = returned_index_;
+      changed_.notify_all();
     }
     if (returned_at) {  // the first estimate of this frame
       std_msgs::msg::Float32 ms;
@@ -300,6 +310,25 @@ class HalClient {
   }
 
  private:
+  /// get_image() would return a frame it has not returned yet (under mutex_).
+  bool has_next_frame() const { return !frames_.empty() && next_frame().first != returned_index_; }
+
+  /// The frame get_image() returns now (under mutex_, one received): as hal.py's _next_frame, the
+  /// newest, or with frames sent ahead what lockstep without them would show.
+  std::pair<int64_t, Image::SharedPtr> next_frame() const {
+    if (frames_ahead_ == 0) return frames_.back();
+    const std::pair<int64_t, Image::SharedPtr>* current = nullptr;
+    const std::pair<int64_t, Image::SharedPtr>* first_later = nullptr;
+    size_t later = 0;
+    for (const auto& frame : frames_) {
+      if (frame.first == returned_index_) current = &frame;
+      if (frame.first > returned_index_ && later++ == 0) first_later = &frame;
+    }
+    bool moved_on = answered_index_ == returned_index_ || later > frames_ahead_;
+    if (first_later != nullptr && (moved_on || current == nullptr)) return *first_later;
+    return current != nullptr ? *current : frames_.back();
+  }
+
   /// Wait for `ready` up to `timeout`, in slices that notice a SIGTERM (then exit, lock released:
   /// the bus thread that close() joins may need it).
   template <class Predicate>
@@ -393,9 +422,11 @@ class HalClient {
 
   std::mutex mutex_;
   std::condition_variable changed_;
-  Image::SharedPtr newest_;
+  const size_t frames_ahead_ = frames_ahead_from_env();
+  std::deque<std::pair<int64_t, Image::SharedPtr>> frames_;  ///< (index, message): the newest received
   int64_t received_ = 0;
   int64_t returned_index_ = -1;
+  int64_t answered_index_ = -1;  ///< the frame returned last when an estimate last went out
   std::optional<int64_t> returned_stamp_ns_;
   std::optional<Clock::time_point> returned_at_;  ///< when get_image() returned a new frame
   std::map<int64_t, std::vector<double>> truth_;
