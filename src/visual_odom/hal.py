@@ -64,7 +64,7 @@ LOCKSTEP_ENV = "VISUAL_ODOM_LOCKSTEP"
 """Set (to 1) by the runtime for a student process it paces in lockstep (``eval``, ``grade``,
 ``run --lockstep``): ``Frequency.tick`` ends its sleep as soon as the next frame is there."""
 FRAMES_AHEAD_ENV = "VISUAL_ODOM_FRAMES_AHEAD"
-"""Set by the runtime for a student in lockstep that it sends that many frames ahead of the one
+"""Set by the runtime for a student in lockstep that it may send that many frames ahead of the one
 being worked on (``eval``, ``grade``): the HAL hands them out as lockstep without frames ahead
 would, so the next one is there as soon as its estimate has gone out (see ``_next_frame``)."""
 SHOWN_PIXELS = 1920 * 1080
@@ -93,7 +93,8 @@ def init_rclpy() -> None:
 
 
 class HalClient:
-    """The state behind the HAL functions: newest frame, ground truth by stamp, intrinsics."""
+    """The state behind the HAL functions: the frames received (the newest is returned, or with
+    ``FRAMES_AHEAD_ENV`` each in order), ground truth by stamp, intrinsics."""
 
     def __init__(self) -> None:
         """After ``init_rclpy`` (importing the HAL), which configured the middleware."""
@@ -109,6 +110,8 @@ class HalClient:
         self._returned_index = -1
         self._answered_index = -1
         """The index of the frame returned last when an estimate last went out."""
+        self._went_on: set[int] = set()
+        """Stamps of this pass's frames that lockstep went on without (``topics.WENT_ON``)."""
         self._returned_stamp_ns: int | None = None
         self._ground_truth = TruthBuffer()
         self._frame_numbers: OrderedDict[int, int] = OrderedDict()
@@ -184,8 +187,14 @@ class HalClient:
             self._lock.notify_all()
 
     def _on_frame_number(self, msg: object) -> None:
-        stamp_ns, number = msg.data[:2]  # type: ignore[attr-defined]
+        stamp_ns, number, *went_on = msg.data  # type: ignore[attr-defined]
         with self._lock:
+            if went_on == [topics.WENT_ON]:
+                self._went_on.add(int(stamp_ns))
+                self._lock.notify_all()
+                return
+            if number == 0:  # a new pass: its stamps may be the last one's
+                self._went_on.clear()
             self._frame_numbers[int(stamp_ns)] = int(number)
             self._frame_numbers.move_to_end(int(stamp_ns))
             while len(self._frame_numbers) > _FRAME_NUMBERS_KEPT:
@@ -231,15 +240,15 @@ class HalClient:
     def _next_frame(self) -> tuple[int, bytes]:
         """(index, message) of the frame getImage() returns now (under ``_lock``; one received).
 
-        The newest, unless the runtime sends frames ahead: then the one after the frame returned
-        last once that one has its estimate, or once the runtime sent more than it sends ahead
-        (it went on without the estimate: a timeout), else the last one again. That is what
-        lockstep without frames ahead shows, where the next frame comes only then."""
+        The newest, unless the runtime may send frames ahead: then the one after the frame
+        returned last once that one has its estimate, or once the runtime said it went on
+        without it (its timeout), else the last one again. That is what lockstep without frames
+        ahead shows, where the next frame comes only then."""
         if not self._frames_ahead:
             return self._raw_frames[-1]
         later = [f for f in self._raw_frames if f[0] > self._returned_index]
         current = [f for f in self._raw_frames if f[0] == self._returned_index]
-        moved_on = self._answered_index == self._returned_index or len(later) > self._frames_ahead
+        moved_on = self._answered_index == self._returned_index or self._returned_stamp_ns in self._went_on
         if later and (moved_on or not current):
             return later[0]
         return current[0] if current else self._raw_frames[-1]
@@ -412,10 +421,10 @@ def as_point(point: object) -> tuple[float, float, float]:
 class LoopTimer:
     """``Frequency.tick``: sleep out the rest of the period and measure the real loop rate.
 
-    In lockstep the sleep ends early when the next frame arrives: the runtime holds each frame
-    until the last one's estimate, so a 50 Hz loop (the exercise's default) would otherwise set
-    the pace. Measured on 300 KITTI frames: 19.8 ms per frame with the full sleep, against the
-    8.4 ms the reference takes (6.3 s of a 7.7 s eval)."""
+    In lockstep the sleep ends early when the next frame is there: the runtime holds each frame
+    until the last one's estimate (or, sent ahead, the HAL does), so a 50 Hz loop (the exercise's
+    default) would otherwise set the pace. Measured on 300 KITTI frames: 19.8 ms per frame with
+    the full sleep, against the 8.4 ms the reference takes (6.3 s of a 7.7 s eval)."""
 
     def __init__(self) -> None:
         self._last: float | None = None

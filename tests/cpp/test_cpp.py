@@ -144,7 +144,7 @@ def test_eval_scores_the_cpp_reference_like_a_python_solution(kitti_bag: Path, t
 
 
 # As tests/runtime/test_frames_ahead.py's HAL student: 30 ms a frame, each frame asked for twice,
-# no estimate for frame 3.
+# no estimate for frames 3 and 18.
 HAL_SEEING_FRAMES = r"""
 #include <chrono>
 #include <fstream>
@@ -168,7 +168,7 @@ void exercise() {
     for (size_t i = 0; i < again.size(); ++i) out << (i ? ", " : "") << again[i];
     out << "]}";
     out.close();
-    if (seen.back() != 3) WebGUI::show_estimated_point(WebGUI::get_gt());
+    if (seen.back() != 3 && seen.back() != 18) WebGUI::show_estimated_point(WebGUI::get_gt());
   }
 }
 """
@@ -180,13 +180,13 @@ def test_eval_sends_a_cpp_hal_student_its_frames_as_lockstep_shows_them(
     student = tmp_path / "exercise.cpp"
     student.write_text(HAL_SEEING_FRAMES)
     result = run_cli(
-        "eval", kitti_bag, "--solution", student, "--frame-timeout", "1", "--json", tmp_path / "m.json"
+        "eval", kitti_bag, "--solution", student, "--frame-timeout", "2", "--json", tmp_path / "m.json"
     )
-    assert result.returncode == 1, result.stdout + result.stderr  # frame 3 has no estimate
+    assert result.returncode == 1, result.stdout + result.stderr  # frames 3 and 18 have no estimate
     seen = json.loads((tmp_path / "seen.json").read_text())
     assert seen["seen"] == list(range(20)) and seen["again"] == seen["seen"]
     metrics = json.loads((tmp_path / "m.json").read_text())
-    assert metrics["frames_estimated"] == 19 and metrics["ate_sim3_rmse_m"] < 1e-6  # its own ground truth
+    assert metrics["frames_estimated"] == 18 and metrics["ate_sim3_rmse_m"] < 1e-6  # its own ground truth
 
 
 EXERCISE_SKELETON = """\
@@ -461,8 +461,9 @@ int main() {
                 q.durability == RMW_QOS_POLICY_DURABILITY_TRANSIENT_LOCAL ? "TRANSIENT_LOCAL" : "VOLATILE",
                 q.depth);
   }
-  std::printf("%s %s %d %g\n", visual_odom::topics::WORLD_FRAME_ID, visual_odom::topics::CAMERA_FRAME_ID,
-              visual_odom::topics::DEBUG_IMAGE_WIDTH, visual_odom::topics::LOOP_RATE_PERIOD_S);
+  std::printf("%s %s %d %g %lld\n", visual_odom::topics::WORLD_FRAME_ID, visual_odom::topics::CAMERA_FRAME_ID,
+              visual_odom::topics::DEBUG_IMAGE_WIDTH, visual_odom::topics::LOOP_RATE_PERIOD_S,
+              static_cast<long long>(visual_odom::topics::WENT_ON));
 }
 """
 
@@ -490,7 +491,9 @@ def test_the_cpp_topics_are_those_of_topics_py(tmp_path: Path) -> None:
     ]
     assert sorted(printed[:-1]) == sorted(python)
     frames = f"{topics.WORLD_FRAME_ID} {topics.CAMERA_FRAME_ID}"
-    assert printed[-1] == f"{frames} {topics.DEBUG_IMAGE_WIDTH} {topics.LOOP_RATE_PERIOD_S:g}"
+    assert (
+        printed[-1] == f"{frames} {topics.DEBUG_IMAGE_WIDTH} {topics.LOOP_RATE_PERIOD_S:g} {topics.WENT_ON}"
+    )
 
 
 def test_the_viewer_run_of_a_cpp_file_stops_cleanly(

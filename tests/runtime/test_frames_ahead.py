@@ -11,15 +11,20 @@ from pathlib import Path
 import pytest
 
 from visual_odom.bundled import EXERCISES
+from visual_odom.hal import FRAMES_AHEAD_ENV
 from visual_odom.runtime.recorder import Recorder
 from visual_odom.runtime.runtime import Runtime
 from visual_odom.sources import open_source
 
 pytestmark = pytest.mark.slow
 
-# Takes 30 ms a frame, asks for each frame twice, and answers none for frame 3 (as a solution
-# that drops a frame it cannot track): lockstep without frames ahead would show it frame 3 until
-# the runtime goes on without its estimate, and each frame once, in order.
+DROPPED = (3, 18)
+"""Frames the student below gives no estimate: one mid-pass, and the one before the last, which
+is still unanswered when the last goes out."""
+
+# Takes 0.1 s a frame, asks for each frame twice, and drops DROPPED (as a solution that drops a
+# frame it cannot track): lockstep without frames ahead shows it a dropped frame until the runtime
+# goes on without its estimate, and each frame once, in order.
 HAL_SEEING_FRAMES = """
 import json, time, WebGUI
 seen, again = [], []
@@ -30,20 +35,29 @@ while len(seen) < 20:
     seen.append(WebGUI.getFrameIndex())
     WebGUI.getImage()
     again.append(WebGUI.getFrameIndex())
-    time.sleep(0.03)
-    if seen[-1] != 3:
+    json.dump({"seen": seen, "again": again}, open("seen.json", "w"))  # before the last estimate ends the run
+    time.sleep(0.1)
+    if seen[-1] not in (3, 18):
         WebGUI.showEstimatedPoint(WebGUI.getGT())
-    json.dump({"seen": seen, "again": again}, open("seen.json", "w"))
 """
 
 
-def _run(bag: Path, student: Path) -> Recorder:
+def _run(bag: Path, student: Path, frames_ahead: int, *, told_ahead: bool = False) -> Recorder:
+    """``student`` in lockstep with ``frames_ahead``; ``told_ahead``: its HAL is told frames may come
+    ahead whatever the runtime does (as when the handshake missed it)."""
     runtime = Runtime(
-        open_source(bag=bag), lockstep=True, student_path=student, lockstep_timeout_s=1.0, frames_ahead=1
+        open_source(bag=bag),
+        lockstep=True,
+        student_path=student,
+        lockstep_timeout_s=2.0,
+        frames_ahead=frames_ahead,
     )
+    if told_ahead:
+        assert runtime.student is not None
+        runtime.student.env[FRAMES_AHEAD_ENV] = "1"
     try:
         runtime.start()
-        assert runtime.playback.finished.wait(timeout=60)
+        assert runtime.playback.finished.wait(timeout=90)
         runtime.wait_for_estimate_of_last_frame(5.0)
     finally:
         runtime.close()
@@ -60,25 +74,30 @@ def _sent_before_the_last_estimate(recorder: Recorder) -> list[bool]:
     ]
 
 
-def test_a_hal_student_gets_the_next_frame_while_it_works_and_sees_what_lockstep_shows(
-    kitti_bag: Path, tmp_path: Path
+@pytest.mark.parametrize("frames_ahead", [1, 0], ids=["sent ahead", "held, though told ahead"])
+def test_a_hal_student_taking_frames_in_order_sees_what_lockstep_shows(
+    frames_ahead: int, kitti_bag: Path, tmp_path: Path
 ) -> None:
     student = tmp_path / "exercise.py"
     student.write_text(HAL_SEEING_FRAMES)
-    recorder = _run(kitti_bag, student)
+    recorder = _run(kitti_bag, student, frames_ahead, told_ahead=True)
     seen = json.loads((tmp_path / "seen.json").read_text())
     assert seen["seen"] == list(range(20))  # every frame once, in order: none skipped
     assert seen["again"] == seen["seen"]  # asked again before its estimate: the same frame
-    assert recorder.lockstep_timeouts == 1  # frame 3, which it never answered
+    assert recorder.lockstep_timeouts == len(DROPPED)  # one wait each, then it moved on
     ahead = _sent_before_the_last_estimate(recorder)
-    assert len(ahead) == 17 and sum(ahead) >= 14, ahead  # the next frame was there as it answered
+    assert len(ahead) == 18 - len(DROPPED)
+    if frames_ahead:
+        assert sum(ahead) >= len(ahead) - 2, ahead  # the next frame was there as it answered
+    else:
+        assert not any(ahead), ahead
     estimated, truth, _ = recorder.paired()
-    assert len(estimated) == 19  # getGT() of the frame getImage() returned, though the next had come
-    assert [e.xyz for e in estimated] == [t.xyz for t in truth]
+    assert len(estimated) == 20 - len(DROPPED)  # the last frame too, after the one before it was dropped
+    assert [e.xyz for e in estimated] == [t.xyz for t in truth]  # getGT() of the frame getImage() returned
 
 
 def test_a_ros2_direct_node_is_still_held_frame_by_frame(kitti_bag: Path) -> None:
-    recorder = _run(kitti_bag, EXERCISES / "ros2_direct_template.py")
+    recorder = _run(kitti_bag, EXERCISES / "ros2_direct_template.py", 1)
     assert len(recorder.estimates) == 20
     # it may pair the newest ground truth with the newest image: no frame goes out ahead
     ahead = _sent_before_the_last_estimate(recorder)

@@ -3,8 +3,12 @@ every pass (each loop) is announced before it starts."""
 
 from __future__ import annotations
 
+import gc
 import threading
+import weakref
 from pathlib import Path
+
+import numpy as np
 
 from visual_odom.runtime.playback import Playback
 from visual_odom.sources import SourceItem, open_source
@@ -104,12 +108,28 @@ def test_in_lockstep_frames_ahead_lets_that_many_more_frames_out_before_the_gate
         answered.release()
         emitted.wait_for(lambda items: ("frame", 2) in items and gated == [0, 1])
         assert emitted.frames() == [0, 1, 2]
-        for _ in range(18):
+        for _ in range(19):
             answered.release()
         assert playback.finished.wait(timeout=30)
-        # the pass's end waits for its last frame, whose estimate answers for the one before too
-        assert emitted.frames() == list(range(20)) and gated == [*range(18), 19]
+        assert emitted.frames() == list(range(20)) and gated == list(range(20))  # the last two at the end
     finally:
         for _ in range(3):
             answered.release()
+        playback.stop()
+
+
+def test_out_of_lockstep_the_walk_keeps_no_frame_but_the_last(kitti_bag: Path) -> None:
+    images: list[weakref.ref[np.ndarray]] = []
+
+    def emit(item: SourceItem) -> None:
+        if item.frame is not None:
+            images.append(weakref.ref(item.frame.image))
+
+    playback = Playback(open_source(bag=kitti_bag), emit, rate=100.0, gate=lambda frame: None, lockstep=False)
+    playback.start()
+    try:
+        assert playback.finished.wait(timeout=30)
+        gc.collect()
+        assert len(images) == 20 and sum(image() is not None for image in images) <= 1
+    finally:
         playback.stop()

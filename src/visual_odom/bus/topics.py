@@ -156,7 +156,10 @@ IMAGE_RAW = Topic("/visual_odom/image_raw", Image, RELIABLE_10)
 CAMERA_INFO = Topic("/visual_odom/camera_info", CameraInfo, LATCHED_1)
 FRAME_NUMBER = Topic("/visual_odom/frame_number", Int64MultiArray, RELIABLE_10)
 """``data = [stamp_ns, k]``: the frame stamped ``stamp_ns`` is frame ``k`` of the source's current
-pass (0 after a rewind). Sent just before that frame on ``IMAGE_RAW``; the HAL's getFrameIndex()."""
+pass (0 after a rewind). Sent just before that frame on ``IMAGE_RAW``; the HAL's getFrameIndex().
+``data = [stamp_ns, k, WENT_ON]``: lockstep went on without that frame's estimate (its timeout), so
+a HAL that hands frames out in order moves on from it (see ``hal.FRAMES_AHEAD_ENV``)."""
+WENT_ON = 1
 
 # Output of the student, for the viewer and the recorder.
 ESTIMATED_POINT = Topic("/webgui/estimated_point", PointStamped, RELIABLE_10)

@@ -192,8 +192,9 @@ class Playback:
     def _walk(self, source: FrameSource, generation: int) -> bool:
         """One pass; True when the source ran out, False when interrupted.
 
-        In lockstep the gate holds a frame's successor, not the items after it, so ground
-        truth recorded beside a frame goes out with it."""
+        In lockstep the gate holds a frame's successor (``frames_ahead`` frames later, the one
+        after those), not the items after it, so ground truth recorded beside a frame goes out
+        with it. The pass ends once each frame still unanswered has been waited for."""
         pace = _Pace()
         unanswered: deque[Frame] = deque()  # sent and not yet waited for, oldest first
         for item in self._announced(source.items(), source):
@@ -207,9 +208,11 @@ class Playback:
             self._emit(item)
             if item.frame is not None:
                 self._count_frame()
+                if not (self._gate is not None and self.lockstep):
+                    unanswered.clear()  # the last frame only: turning lockstep on holds its successor
                 unanswered.append(item.frame)
-        if unanswered and self._gate is not None and self.lockstep:
-            self._gate(unanswered[-1])  # its estimate answers for the frames before it too
+        while unanswered and self._gate is not None and self.lockstep:
+            self._gate(unanswered.popleft())
         return True
 
     def _announced(self, items: Iterator[SourceItem], source: FrameSource) -> Iterator[SourceItem]:

@@ -583,13 +583,18 @@ class Runtime:
             self.recorder.add_orientation(pose)
 
     def _wait_for_estimate(self, frame: Frame) -> None:
-        """Lockstep: hold the next frame until the student estimated this one (or timeout)."""
+        """Lockstep: hold the next frame (with frames ahead, the one after those) until the
+        student estimated this one or a later one; at the timeout, say we went on without it."""
         outcome = self._wait_for_estimate_of(frame.stamp_ns, self._lockstep_timeout_s)
         if outcome != "timeout":
             self._timeouts_in_a_row = 0 if outcome == "arrived" else self._timeouts_in_a_row
             return
         self.recorder.lockstep_timeouts += 1
         self._timeouts_in_a_row += 1
+        if self._frame_number_pub is not None:  # a HAL handing frames out in order moves on
+            self._frame_number_pub.publish(
+                Int64MultiArray(data=[frame.stamp_ns, frame.number, topics.WENT_ON])
+            )
         if self._give_up and self._timeouts_in_a_row >= GIVE_UP_TIMEOUTS:
             waited = self._timeouts_in_a_row * self._lockstep_timeout_s
             raise LockstepGaveUp(

@@ -14,7 +14,9 @@
 #include <optional>
 #include <sensor_msgs/msg/camera_info.hpp>
 #include <sensor_msgs/msg/image.hpp>
+#include <set>
 #include <std_msgs/msg/float32.hpp>
+#include <std_msgs/msg/int64_multi_array.hpp>
 #include <string>
 #include <thread>
 #include <tuple>
@@ -41,7 +43,7 @@ constexpr auto kMatchWait = std::chrono::seconds(5);
 constexpr const char* kRuntimeTopicsEnv = "VISUAL_ODOM_RUNTIME_TOPICS";
 /// Set by the runtime for a student it paces in lockstep (hal.py's LOCKSTEP_ENV).
 constexpr const char* kLockstepEnv = "VISUAL_ODOM_LOCKSTEP";
-/// Set by the runtime for a student it sends frames ahead to (hal.py's FRAMES_AHEAD_ENV).
+/// Set by the runtime for a student it may send frames ahead to (hal.py's FRAMES_AHEAD_ENV).
 constexpr const char* kFramesAheadEnv = "VISUAL_ODOM_FRAMES_AHEAD";
 
 size_t frames_ahead_from_env() {
@@ -72,6 +74,11 @@ class HalClient {
     camera_info_sub_ = node_->create_subscription<sensor_msgs::msg::CameraInfo>(
         topics::CAMERA_INFO.name, topics::CAMERA_INFO.qos(),
         [this](const sensor_msgs::msg::CameraInfo& m) { on_camera_info(m); });
+    if (frames_ahead_ > 0) {  // only for the runtime's word that it went on without a frame
+      frame_number_sub_ = node_->create_subscription<std_msgs::msg::Int64MultiArray>(
+          topics::FRAME_NUMBER.name, topics::FRAME_NUMBER.qos(),
+          [this](const std_msgs::msg::Int64MultiArray& m) { on_frame_number(m); });
+    }
     wait_for_inputs_matched();
     point_pub_ = node_->create_publisher<geometry_msgs::msg::PointStamped>(topics::ESTIMATED_POINT.name,
                                                                           topics::ESTIMATED_POINT.qos());
@@ -100,6 +107,7 @@ class HalClient {
     image_sub_.reset();
     gt_sub_.reset();
     camera_info_sub_.reset();
+    frame_number_sub_.reset();
     point_pub_.reset();
     pose_pub_.reset();
     debug_pub_.reset();
@@ -157,6 +165,18 @@ class HalClient {
       truth_order_.pop_front();
     }
     changed_.notify_all();
+  }
+
+  /// [stamp, k] before each frame, [stamp, k, WENT_ON] when lockstep went on without its estimate.
+  void on_frame_number(const std_msgs::msg::Int64MultiArray& message) {
+    if (message.data.size() < 2) return;
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (message.data.size() == 3 && message.data[2] == topics::WENT_ON) {
+      went_on_.insert(message.data[0]);
+      changed_.notify_all();
+    } else if (message.data[1] == 0) {  // a new pass: its stamps may be the last one's
+      went_on_.clear();
+    }
   }
 
   void on_camera_info(const sensor_msgs::msg::CameraInfo& message) {
@@ -319,12 +339,12 @@ class HalClient {
     if (frames_ahead_ == 0) return frames_.back();
     const std::pair<int64_t, Image::SharedPtr>* current = nullptr;
     const std::pair<int64_t, Image::SharedPtr>* first_later = nullptr;
-    size_t later = 0;
     for (const auto& frame : frames_) {
       if (frame.first == returned_index_) current = &frame;
-      if (frame.first > returned_index_ && later++ == 0) first_later = &frame;
+      if (frame.first > returned_index_ && first_later == nullptr) first_later = &frame;
     }
-    bool moved_on = answered_index_ == returned_index_ || later > frames_ahead_;
+    bool went_on = returned_stamp_ns_ && went_on_.count(*returned_stamp_ns_) > 0;
+    bool moved_on = answered_index_ == returned_index_ || went_on;
     if (first_later != nullptr && (moved_on || current == nullptr)) return *first_later;
     return current != nullptr ? *current : frames_.back();
   }
@@ -413,6 +433,7 @@ class HalClient {
   rclcpp::Subscription<Image>::SharedPtr image_sub_;
   rclcpp::Subscription<geometry_msgs::msg::PoseStamped>::SharedPtr gt_sub_;
   rclcpp::Subscription<sensor_msgs::msg::CameraInfo>::SharedPtr camera_info_sub_;
+  rclcpp::Subscription<std_msgs::msg::Int64MultiArray>::SharedPtr frame_number_sub_;
   rclcpp::Publisher<geometry_msgs::msg::PointStamped>::SharedPtr point_pub_;
   rclcpp::Publisher<geometry_msgs::msg::PoseStamped>::SharedPtr pose_pub_;
   rclcpp::Publisher<Image>::SharedPtr debug_pub_;
@@ -427,6 +448,7 @@ class HalClient {
   int64_t received_ = 0;
   int64_t returned_index_ = -1;
   int64_t answered_index_ = -1;  ///< the frame returned last when an estimate last went out
+  std::set<int64_t> went_on_;    ///< stamps of this pass's frames lockstep went on without
   std::optional<int64_t> returned_stamp_ns_;
   std::optional<Clock::time_point> returned_at_;  ///< when get_image() returned a new frame
   std::map<int64_t, std::vector<double>> truth_;

@@ -28,6 +28,8 @@ inline const Topic CAMERA_INFO{"/visual_odom/camera_info", "sensor_msgs/msg/Came
 /// data = [stamp_ns, k]: frame k of the source's pass (Python's getFrameIndex; the C++ HAL's
 /// get_frame_index still counts the frames this process received).
 inline const Topic FRAME_NUMBER{"/visual_odom/frame_number", "std_msgs/msg/Int64MultiArray", reliable_10};
+/// FRAME_NUMBER's third value: lockstep went on without that frame's estimate (topics.py's WENT_ON).
+constexpr int64_t WENT_ON = 1;
 inline const Topic ESTIMATED_POINT{"/webgui/estimated_point", "geometry_msgs/msg/PointStamped", reliable_10};
 inline const Topic ESTIMATED_POSE{"/webgui/estimated_pose", "geometry_msgs/msg/PoseStamped", reliable_10};
 inline const Topic IMAGE_DEBUG{"/webgui/image_debug", "sensor_msgs/msg/Image", reliable_10};
