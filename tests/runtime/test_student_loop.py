@@ -137,3 +137,34 @@ def test_a_file_that_does_not_compile_could_not_start(tmp_path: Path) -> None:
         assert words.startswith("could not start: student.py:3: SyntaxError: ")
     finally:
         process.close()
+
+
+TICKING = """
+import time
+k = 0
+while True:
+    print(k, flush=True)
+    k += 1
+    time.sleep(0.05)
+"""
+
+
+@pytest.mark.slow
+def test_a_run_started_from_a_thread_that_ends_goes_on(tmp_path: Path) -> None:
+    """The viewer's upload starts a run from a thread that ends a moment later: the run must not
+    end with it (Linux's parent-death signal follows the thread that made the process)."""
+    student = tmp_path / "ticking.py"
+    student.write_text(TICKING)
+    lines: list[str] = []
+    process = StudentProcess(student, lines.append)
+    try:
+        # the first line comes once the student set its parent-death signal, before its file runs
+        starter = threading.Thread(target=lambda: (process.start(), wait_until(lambda: lines, timeout=30)))
+        starter.start()
+        starter.join()
+        printed = len(lines)
+        assert printed > 0
+        assert wait_until(lambda: len(lines) >= printed + 5, timeout=30), lines
+        assert process.running
+    finally:
+        process.close()
