@@ -118,10 +118,12 @@ class HalClient:
         """The source's number of each frame, by stamp (the runtime sends it before the frame)."""
         self._camera_matrix: np.ndarray | None = None
         node = self._node
+        self._numbers_sub = topics.FRAME_NUMBER.subscription(node, self._on_frame_number)
+        self._truth_sub = topics.GT_POSE.subscription(node, self._on_pose)
         inputs = [
-            topics.FRAME_NUMBER.subscription(node, self._on_frame_number),
+            self._numbers_sub,
             topics.IMAGE_RAW.subscription(node, self._on_image, raw=True),
-            topics.GT_POSE.subscription(node, self._on_pose),
+            self._truth_sub,
             topics.CAMERA_INFO.subscription(node, self._on_camera_info),
         ]
         assert {s.topic_name for s in inputs} >= HAL_READS  # what the runtime waits for
@@ -265,7 +267,7 @@ class HalClient:
         # No number yet, though the runtime sends them: the number's reader may have matched a
         # moment after the image's (a student started mid-run read frame 8 as frame 0, seen on
         # 2 loaded cores), or its message is a moment behind the frame: wait as for the others.
-        if not known and (numbered or self._node.count_publishers(topics.FRAME_NUMBER.name) > 0):
+        if not known and (numbered or self._is_published(self._numbers_sub)):
             with self._lock:
                 self._lock.wait_for(lambda: stamp_ns in self._frame_numbers, timeout=_GT_WAIT_S)
         with self._lock:
@@ -278,12 +280,21 @@ class HalClient:
         stamp_ns = self._returned_stamp_ns
         if stamp_ns is None:
             return None
-        has_ground_truth = bool(self._ground_truth) or self._node.count_publishers(topics.GT_POSE.name) > 0
+        has_ground_truth = bool(self._ground_truth) or self._is_published(self._truth_sub)
         with self._lock:
             if has_ground_truth:  # its pose comes on another topic and may trail the image
                 self._lock.wait_for(lambda: stamp_ns in self._ground_truth, timeout=_GT_WAIT_S)
             xyz = self._ground_truth.get(stamp_ns)
         return None if xyz is None else list(xyz)
+
+    def _is_published(self, subscription: Subscription) -> bool:
+        """A writer of its topic has matched ``subscription``, or the graph shows one. The graph
+        alone is not enough: rmw_fastrtps's graph learns of a writer from another topic
+        (``ros_discovery_info``), which can come after the writer matched, and a restarted
+        student's first getGT() then did not wait for its ground truth and returned None
+        (in 5 full test runs over three sessions; that this was the cause is not proven)."""
+        matched: int = subscription.get_publisher_count()
+        return matched > 0 or self._node.count_publishers(subscription.topic_name) > 0
 
     def camera_matrix(self) -> np.ndarray:
         def known() -> bool:

@@ -223,7 +223,8 @@ class HalClient {
     if (!returned_stamp_ns_) return {};
     int64_t stamp = *returned_stamp_ns_;
     lock.unlock();
-    bool has_ground_truth = node_->count_publishers(topics::GT_POSE.name) > 0;
+    // matched, or in the graph (which may learn of the writer after it matched: hal.py's _is_published)
+    bool has_ground_truth = gt_sub_->get_publisher_count() > 0 || node_->count_publishers(topics::GT_POSE.name) > 0;
     lock.lock();
     if (has_ground_truth || !truth_.empty()) {  // its pose comes on another topic and may trail the image
       wait(lock, kGtWait, [&] { return truth_.count(stamp) > 0; });
