@@ -120,16 +120,19 @@ def test_in_lockstep_frames_ahead_lets_that_many_more_frames_out_before_the_gate
 
 def test_out_of_lockstep_the_walk_keeps_no_frame_but_the_last(kitti_bag: Path) -> None:
     images: list[weakref.ref[np.ndarray]] = []
+    alive: list[int] = []  # at each frame, the frames' images not yet freed
 
     def emit(item: SourceItem) -> None:
         if item.frame is not None:
             images.append(weakref.ref(item.frame.image))
+            gc.collect()
+            alive.append(sum(image() is not None for image in images))
 
     playback = Playback(open_source(bag=kitti_bag), emit, rate=100.0, gate=lambda frame: None, lockstep=False)
     playback.start()
     try:
         assert playback.finished.wait(timeout=30)
-        gc.collect()
-        assert len(images) == 20 and sum(image() is not None for image in images) <= 1
+        # this frame, the last one, and the pass's first (read ahead to announce the camera)
+        assert len(alive) == 20 and max(alive) <= 3, alive
     finally:
         playback.stop()
