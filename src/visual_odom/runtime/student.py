@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import queue
 import shutil
 import signal
 import subprocess
@@ -13,6 +12,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import IO
 
@@ -103,48 +103,13 @@ class StudentProcess:
         """``time.monotonic()`` of the last exit, while what it published may still be in flight."""
         self._first_started_at: float | None = None
         """``time.time()`` of the first run: the shared memory made since then may be the runs'."""
-        self._launches: queue.Queue[Callable[[], None] | None] = queue.Queue()
-        self._launcher = threading.Thread(target=self._launch_all, name="student-launcher", daemon=True)
-        """Makes every run's process. A student ends itself when the thread that made it ends
+        self._launcher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="student-launcher")
+        """Makes every run's process, on its one thread, which lives until ``close`` (an idle
+        worker is kept, not retired). A student ends itself when the thread that made it ends
         (Linux's PR_SET_PDEATHSIG follows the parent thread, not the process: ``student_main``,
         ``cpp/support/rclcpp.cpp``), so runs started from a short-lived thread (the viewer's upload)
         were stopped a moment after their start, often during their imports."""
-        self._launcher.start()
         self._closed = False
-
-    def _launch_all(self) -> None:
-        """Until ``close``."""
-        while (launch := self._launches.get()) is not None:
-            launch()
-
-    def _popen(self, command: list[str], env: dict[str, str]) -> subprocess.Popen[str]:
-        """``command`` started on the launcher thread, which lives as long as this object."""
-        made: queue.Queue[subprocess.Popen[str] | OSError] = queue.Queue()
-
-        def launch() -> None:
-            try:
-                made.put(
-                    subprocess.Popen(
-                        command,
-                        cwd=self.path.parent,
-                        env=env,
-                        stdin=subprocess.DEVNULL,
-                        stdout=subprocess.PIPE,
-                        stderr=subprocess.STDOUT,
-                        text=True,
-                        errors="replace",  # a stray non-UTF-8 byte must not stop the console
-                        bufsize=1,
-                        start_new_session=True,  # its own process group: stopped as a whole, no orphans
-                    )
-                )
-            except OSError as err:
-                made.put(err)
-
-        self._launches.put(launch)
-        process = made.get()
-        if isinstance(process, OSError):
-            raise process
-        return process
 
     def start(self) -> None:
         """Start a run of the file as it is on disk now; ``StudentCodeError`` (and the state
@@ -172,7 +137,19 @@ class StudentProcess:
             if self._first_started_at is None:
                 self._first_started_at = time.time()
             env = {**os.environ, **self.env, RUNTIME_PID_ENV: str(os.getpid()), EXIT_REPORT_ENV: str(report)}
-            self._process = self._popen(command, env)
+            self._process = self._launcher.submit(
+                subprocess.Popen,
+                command,
+                cwd=self.path.parent,
+                env=env,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                errors="replace",  # a stray non-UTF-8 byte must not stop the console
+                bufsize=1,
+                start_new_session=True,  # its own process group: stopped as a whole, no orphans
+            ).result()
             pump = threading.Thread(
                 target=self._pump, args=(self._process,), name="student-output", daemon=True
             )
@@ -233,7 +210,7 @@ class StudentProcess:
         self.stop()
         with self._lock:
             self._closed = True
-            self._launches.put(None)
+            self._launcher.shutdown(wait=False)
         shutil.rmtree(self._reports, ignore_errors=True)
         if self._first_started_at is not None:
             remove_stale_shared_memory(created_since=self._first_started_at)
