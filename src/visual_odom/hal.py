@@ -248,12 +248,12 @@ class HalClient:
         ahead shows, where the next frame comes only then."""
         if not self._frames_ahead:
             return self._raw_frames[-1]
-        later = [f for f in self._raw_frames if f[0] > self._returned_index]
-        current = [f for f in self._raw_frames if f[0] == self._returned_index]
+        current = next((f for f in self._raw_frames if f[0] == self._returned_index), None)
+        later = next((f for f in self._raw_frames if f[0] > self._returned_index), None)
         moved_on = self._answered_index == self._returned_index or self._returned_stamp_ns in self._went_on
-        if later and (moved_on or not current):
-            return later[0]
-        return current[0] if current else self._raw_frames[-1]
+        if later is not None and (moved_on or current is None):
+            return later
+        return current if current is not None else self._raw_frames[-1]
 
     def frame_index(self) -> int:
         """The source's number of the frame getImage() last returned, within the current pass
